@@ -1,0 +1,154 @@
+"""Credit assignment of human feedback to the actions it judged (thesis 3.2.2, 5.2.1, 5.2.3).
+
+A participant reacts to what was on screen some time ago, so one piece of feedback is shared by
+the actions shown shortly before it. Two rules:
+
+- ``uniform_credit``: the delay of the reaction is Uniform(min_react, max_react); each action's
+  weight is the probability that the reaction delay points into its time on screen (TAMER's rule,
+  the thesis's user studies with min_react = 0.2 s and max_react = 0.9 s).
+- ``last_k_credit``: the last k actions share the feedback equally, 1/k each (the thesis's
+  simulations: k = 1, "the last performed action", for the grids; k = 5 for Mountain Car).
+
+Both give weights that sum to at most 1, so the credited feature vector sum_i w_i f_i that TAMER
+evaluates keeps the scale of a single feature vector: with 1 each instead of 1/k, a model fitted
+to ``F(sum_i w_i f_i) = +-1`` would learn values k times too small for single actions.
+
+``CreditWindow`` is what the agent keeps: the recent actions with their time on screen, bounded
+so its cost does not grow with the episode.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Sequence
+from typing import Literal
+
+import numpy as np
+
+CreditRule = Literal["uniform", "last_k"]
+
+_RESOLUTION = 1e-9
+"""Overlaps shorter than this many seconds count as none."""
+
+
+def uniform_credit(
+    on_screen: Sequence[tuple[float, float]],
+    feedback_time: float,
+    min_react: float = 0.2,
+    max_react: float = 0.9,
+) -> np.ndarray:
+    """Weight of each action shown during ``[start, end)`` for feedback at ``feedback_time``.
+
+    w_i = P(delay in (feedback_time - end_i, feedback_time - start_i]) for delay ~ Uniform(
+    min_react, max_react), the integral of 3.2.2: the length of the overlap of
+    [feedback_time - max_react, feedback_time - min_react] with [start_i, end_i), divided by
+    max_react - min_react. Overlaps under a nanosecond (float rounding) count as none.
+    """
+    _check_react(min_react, max_react)
+    if len(on_screen) == 0:
+        return np.zeros(0)
+    times = np.asarray(on_screen, dtype=np.float64).reshape(-1, 2)
+    earliest, latest = feedback_time - max_react, feedback_time - min_react
+    overlap = np.minimum(times[:, 1], latest) - np.maximum(times[:, 0], earliest)
+    # Rounding (1.1 - 0.2 > 0.9) must not hand a sliver of credit to an action that appeared
+    # exactly at the window's edge.
+    overlap[overlap < _RESOLUTION] = 0.0
+    return overlap / (max_react - min_react)
+
+
+def last_k_credit(n: int, k: int) -> np.ndarray:
+    """Weights of ``n`` actions, oldest first, when the last ``k`` share the feedback: 1/k each.
+
+    With fewer than k actions (the start of an episode) the missing actions' share is not handed
+    to the others, as with the uniform rule, whose weights sum to less than 1 there too.
+    """
+    if k < 1:
+        raise ValueError(f"k must be at least 1, got {k}")
+    weights = np.zeros(n)
+    weights[max(n - k, 0) :] = 1.0 / k
+    return weights
+
+
+def _check_react(min_react: float, max_react: float) -> None:
+    if not 0.0 <= min_react < max_react:
+        raise ValueError(
+            f"need 0 <= min_react < max_react, got min_react={min_react}, max_react={max_react}"
+        )
+
+
+class CreditWindow:
+    """The recent actions and their time on screen, from which feedback credit is computed.
+
+    The agent calls ``shown(step, phi, action, t)`` when the action planned at ``step`` appears on
+    screen at time t (which ends the previous action's time on screen), ``end(t)`` when the
+    screen stops showing the current action (the episode ended), and ``credit(t)`` when feedback
+    arrives at t. ``reset()`` empties the window, e.g. at a new episode.
+
+    Entries that can no longer receive credit are forgotten: with the uniform rule those that left
+    the screen more than ``max_react`` before the latest time seen (so feedback is assumed not to
+    be time-stamped before the latest ``shown``/``end``, less ``max_react``); with ``last_k`` all
+    but the last ``k``.
+    """
+
+    def __init__(
+        self,
+        rule: CreditRule = "uniform",
+        min_react: float = 0.2,
+        max_react: float = 0.9,
+        k: int = 1,
+    ) -> None:
+        if rule not in ("uniform", "last_k"):
+            raise ValueError(f"credit rule must be 'uniform' or 'last_k', got {rule!r}")
+        _check_react(min_react, max_react)
+        if k < 1:
+            raise ValueError(f"k must be at least 1, got {k}")
+        self.rule: CreditRule = rule
+        self.min_react = float(min_react)
+        self.max_react = float(max_react)
+        self.k = int(k)
+        # [step, phi, action, start, end]; end is None while the action is still on screen.
+        self._entries: deque[list] = deque(maxlen=self.k if rule == "last_k" else None)
+        self._latest = -np.inf
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+    def shown(self, step: int, phi: np.ndarray, action: int, t: float) -> None:
+        """Record that the action planned at ``step`` (state features ``phi``) appeared at ``t``."""
+        self.end(t)
+        self._entries.append([step, phi, action, float(t), None])
+
+    def end(self, t: float) -> None:
+        """The action on screen stops being shown at ``t``."""
+        if self._entries and self._entries[-1][4] is None:
+            self._entries[-1][4] = float(t)
+        self._latest = max(self._latest, float(t))
+        self._forget()
+
+    def reset(self) -> None:
+        """Forget every recorded action."""
+        self._entries.clear()
+        self._latest = -np.inf
+
+    def credit(self, t_feedback: float) -> list[tuple[int, np.ndarray, int, float]]:
+        """The (step, phi, action, weight) of every action with weight > 0 for feedback at t."""
+        entries = list(self._entries)
+        if self.rule == "uniform":
+            on_screen = [(e[3], t_feedback if e[4] is None else e[4]) for e in entries]
+            weights = uniform_credit(on_screen, t_feedback, self.min_react, self.max_react)
+        else:
+            # Actions that appeared after the feedback cannot have been judged by it.
+            entries = [e for e in entries if e[3] <= t_feedback]
+            weights = last_k_credit(len(entries), self.k)
+        self._latest = max(self._latest, float(t_feedback))
+        self._forget()
+        return [
+            (e[0], e[1], e[2], float(w)) for e, w in zip(entries, weights, strict=True) if w > 0
+        ]
+
+    def _forget(self) -> None:
+        if self.rule != "uniform":
+            return  # the deque's maxlen keeps the last k
+        horizon = self._latest - self.max_react
+        while self._entries and self._entries[0][4] is not None and self._entries[0][4] <= horizon:
+            self._entries.popleft()

@@ -1,0 +1,115 @@
+"""Per-environment defaults: features, learners and their settings, in one readable place.
+
+The numbers are the thesis's: Table 5.1 and 5.2.1 for the gridworld, 5.2.2 for the taxi,
+Table 5.2 and 5.2.3 for Mountain Car, 5.3.3 for Lunar Lander. ``env_defaults`` fills every channel
+an algorithm might have; ``algorithm_defaults`` holds what the thesis set per algorithm.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+GREEDY = {"start": 0.0, "end": 0.0, "decay_episodes": None}
+LAST_ACTION = {"rule": "last_k", "k": 1, "min_react": 0.2, "max_react": 0.9}
+REACTION_WINDOW = {"rule": "uniform", "k": 1, "min_react": 0.2, "max_react": 0.9}
+
+GRID_RBF = {"kind": "rbf", "dims": [0, 1]}
+"""One Gaussian per cell over (row, col): smooth in the position, unlike one-hot."""
+TAXI_RBF = {
+    "kind": "product",
+    "parts": [{"kind": "rbf", "dims": [0, 1]}, {"kind": "onehot", "dims": [2, 3, 4]}],
+}
+"""RBFs over the taxi's position times one-hot of the picked passengers."""
+MC_TILES = {"kind": "tiles", "tilings": 8, "tiles": [8, 8]}
+MC_RBF = {"kind": "rbf", "centres": [10, 10]}
+NORMALISED = {"kind": "normalised"}
+
+ENV_DEFAULTS: dict[str, dict[str, Any]] = {
+    "gridworld": {
+        "channels": {
+            "q": {
+                "kind": "sarsa",
+                "features": {"kind": "onehot"},
+                "alpha": 0.1,
+                "gamma": 0.9,
+                "lam": 0.9,
+            },
+            "f": {"kind": "tamer", "features": GRID_RBF, "alpha": 0.1},
+            "a": {"kind": "advice", "features": GRID_RBF, "alpha": 0.01},
+            "a_s": {"kind": "srl_table", "features": GRID_RBF},
+        },
+        "credit": LAST_ACTION,
+        "policy": GREEDY,
+    },
+    "taxi": {
+        "channels": {
+            "q": {
+                "kind": "sarsa",
+                "features": {"kind": "onehot"},
+                "alpha": 0.1,
+                "gamma": 0.9,
+                "lam": 0.9,
+            },
+            "f": {"kind": "tamer", "features": TAXI_RBF, "alpha": 0.01},
+            "a": {"kind": "advice", "features": TAXI_RBF, "alpha": 0.01},
+            "a_s": {"kind": "srl_table", "features": TAXI_RBF},
+        },
+        "credit": LAST_ACTION,
+        "policy": GREEDY,
+    },
+    "mountain_car": {
+        "channels": {
+            "q": {"kind": "sarsa", "features": MC_TILES, "alpha": 0.01, "gamma": 1.0, "lam": 0.9},
+            "f": {"kind": "tamer", "features": MC_RBF, "alpha": 0.1},
+            "a": {"kind": "advice", "features": MC_RBF, "alpha": 0.1},
+            "a_s": {"kind": "srl_table", "features": MC_RBF},
+        },
+        "credit": {"rule": "last_k", "k": 5, "min_react": 0.2, "max_react": 0.9},
+        "policy": GREEDY,
+    },
+    "lunar_lander": {
+        "channels": {
+            "q": {
+                "kind": "dqn",
+                "features": NORMALISED,
+                "lr": 1e-3,
+                "gamma": 0.99,
+                "batch_size": 64,
+                "target_update": 25,
+            },
+            "f": {"kind": "deep_tamer", "features": NORMALISED, "lr": 1e-3, "batch_size": 64},
+            "a": {"kind": "deep_advice", "features": NORMALISED, "lr": 1e-3, "batch_size": 64},
+            "a_s": {"kind": "srl_table", "features": NORMALISED},
+        },
+        "credit": REACTION_WINDOW,
+        "policy": GREEDY,
+    },
+}
+
+_SIM_Q = {"q": {"init": -120.0}}
+
+ALGORITHM_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
+    ("gridworld", "srl"): {"q": {"init": -50.0}},
+    ("taxi", "sarsa"): {"policy": {"start": 0.1, "end": 0.0}},
+    ("mountain_car", "advised_tamer"): {"f": {"alpha": 0.05}, "a": {"alpha": 0.1}},
+    ("mountain_car", "sim_advice"): {**_SIM_Q, "a": {"alpha": 0.1}},
+    ("mountain_car", "sim_tamer"): {**_SIM_Q, "f": {"alpha": 0.05}},
+    ("mountain_car", "sim"): {**_SIM_Q, "f": {"alpha": 0.05}, "a": {"alpha": 0.1}},
+    ("mountain_car", "srl"): {"q": {"init": -120.0}},
+    ("lunar_lander", "dqn"): {"policy": {"start": 0.5, "end": 0.0}},
+    ("lunar_lander", "deep_tamer"): {"policy": {"start": 0.2, "end": 0.0}},
+}
+"""What the thesis set for one algorithm on one environment, over the env's defaults."""
+
+
+def env_defaults(env: str) -> dict[str, Any]:
+    """The defaults of ``env``; the error lists the known environments."""
+    if env not in ENV_DEFAULTS:
+        raise ValueError(f"no defaults for environment {env!r}; known: {', '.join(ENV_DEFAULTS)}")
+    return copy.deepcopy(ENV_DEFAULTS[env])
+
+
+def algorithm_defaults(env: str, algorithm: str) -> dict[str, Any]:
+    """The thesis's settings of ``algorithm`` on ``env`` (empty when it set nothing special)."""
+    return copy.deepcopy(ALGORITHM_DEFAULTS.get((env, algorithm), {}))

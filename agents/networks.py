@@ -1,0 +1,169 @@
+"""The neural network models of the deep learners (thesis 3.2, 5.3.3) and what they share.
+
+Every model is an :class:`MLP` from the state features to one value per action, as in the thesis's
+Lunar Lander experiments (two hidden layers of 150 and 120 units, no further feature extraction).
+:class:`NetworkLearner` is the common part of Double DQN, DeepTAMER and DeepAdvice: the network, its
+Adam optimiser, a replay memory and the numpy generator that samples from it.
+
+Threads: ``torch.set_num_threads`` is left to the caller; one thread is best for these sizes (8
+inputs, 150/120 hidden units, batch 64). The matrices are too small for a second thread to gain more
+than a few percent, and when other processes compete for the cores the threads wait on each other:
+single updates then take tens of milliseconds instead of one. ``benchmarks/dqn.py --threads 1 2``
+measures it on the machine at hand.
+
+Pickling stores the networks and the optimiser as state dicts (plain tensors) instead of the torch
+objects themselves, so a saved learning state holds data only and restores to exactly the same
+parameters, optimiser moments and replay randomness.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+from agents.replay import ReplayMemory
+
+ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
+
+
+class MLP(nn.Module):
+    """A fully connected network from ``n_inputs`` features to one value per action."""
+
+    def __init__(
+        self,
+        n_inputs: int,
+        n_actions: int,
+        hidden: Sequence[int] = (150, 120),
+        activation: str = "relu",
+        generator: torch.Generator | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        self.n_inputs = n_inputs
+        self.n_actions = n_actions
+        self.hidden = tuple(hidden)
+        self.activation = activation
+        sizes = (n_inputs, *self.hidden, n_actions)
+        layers: list[nn.Module] = []
+        for i, (n_in, n_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+            # skip_init: the layers must not draw from torch's global generator.
+            layers.append(nn.utils.skip_init(nn.Linear, n_in, n_out))
+            if i < len(sizes) - 2:
+                layers.append(ACTIVATIONS[activation]())
+        self.layers = nn.Sequential(*layers)
+        self.reset_parameters(generator)
+        self.to(device)
+
+    def reset_parameters(self, generator: torch.Generator | None = None) -> None:
+        """Torch's default Linear init, U(+-1/sqrt(fan_in)), drawn from ``generator``."""
+        with torch.no_grad():
+            for layer in self.layers:
+                if isinstance(layer, nn.Linear):
+                    bound = 1.0 / math.sqrt(layer.in_features)
+                    layer.weight.uniform_(-bound, bound, generator=generator)
+                    layer.bias.uniform_(-bound, bound, generator=generator)
+
+    def forward(self, phi: torch.Tensor) -> torch.Tensor:
+        """Values of every action for a batch (or a single vector) of features."""
+        return self.layers(phi)
+
+
+def build_mlp(
+    n_inputs: int,
+    n_actions: int,
+    hidden: Sequence[int] = (150, 120),
+    activation: str = "relu",
+    seed: int = 0,
+    device: str | torch.device = "cpu",
+) -> MLP:
+    """An :class:`MLP` whose initial parameters depend on ``seed`` alone, not on the global RNG."""
+    generator = torch.Generator(device="cpu").manual_seed(seed)
+    return MLP(n_inputs, n_actions, hidden, activation, generator=generator, device=device)
+
+
+def make_adam(network: nn.Module, lr: float) -> torch.optim.Adam:
+    """Adam over the network's parameters; the fused kernel where torch has one (faster on CPU)."""
+    device = next(network.parameters()).device
+    return torch.optim.Adam(network.parameters(), lr=lr, fused=device.type in ("cpu", "cuda"))
+
+
+class NetworkLearner:
+    """An MLP trained by Adam on data from a replay memory; the base of the deep learners."""
+
+    # Attribute names of the MLPs that pickle as state dicts; Adam trains ``net``.
+    _networks: tuple[str, ...] = ("net",)
+
+    def __init__(
+        self,
+        n_inputs: int,
+        n_actions: int,
+        memory: ReplayMemory,
+        lr: float,
+        hidden: Sequence[int],
+        activation: str,
+        seed: int,
+        device: str | torch.device,
+    ) -> None:
+        self.n_inputs = n_inputs
+        self.n_actions = n_actions
+        self.lr = lr
+        self.hidden = tuple(hidden)
+        self.activation = activation
+        self.device = torch.device(device)
+        self.net = build_mlp(n_inputs, n_actions, self.hidden, activation, seed, self.device)
+        self.optimizer = make_adam(self.net, lr)
+        self.memory = memory
+        self.rng = np.random.default_rng(seed)
+        self.n_gradient_steps = 0
+        self.last_loss = float("nan")  # loss of the latest gradient step, for logging
+
+    def values(self, phi: np.ndarray) -> np.ndarray:
+        """The network's value of every action in the state with features ``phi``."""
+        with torch.no_grad():
+            out = self.net(self.tensor(phi))
+        return out.cpu().numpy().astype(np.float64)
+
+    def begin_episode(self) -> None:
+        """Nothing belongs to one episode only: the replay memory spans episodes."""
+
+    def tensor(self, array: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        """``array`` as a tensor on the learner's device."""
+        return torch.as_tensor(array, dtype=dtype, device=self.device)
+
+    def step(self, loss: torch.Tensor) -> float:
+        """One Adam step on ``loss``; returns the loss value before the step."""
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        self.optimizer.step()
+        self.n_gradient_steps += 1
+        self.last_loss = loss.item()
+        return self.last_loss
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for name in self._networks:
+            state[name] = state[name].state_dict()
+        state["optimizer"] = self.optimizer.state_dict()
+        state["device"] = str(self.device)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self.device = torch.device(state["device"])
+        for name in self._networks:
+            # A throwaway generator: the parameters are overwritten and torch's global RNG is kept.
+            network = MLP(
+                self.n_inputs, self.n_actions, self.hidden, self.activation, torch.Generator()
+            )
+            network.load_state_dict(state[name])
+            network.to(self.device)
+            network.requires_grad_(name == "net")
+            setattr(self, name, network)
+        self.optimizer = make_adam(self.net, self.lr)
+        self.optimizer.load_state_dict(state["optimizer"])

@@ -1,0 +1,197 @@
+"""Frame cost per environment: our palette pipeline against gymnasium's render and Pillow's PNG.
+
+For each env, frames are taken along real episodes (fixed seed; the oracle's policy on Mountain
+Car, gymnasium's heuristic on Lunar Lander, random actions on the grids). Ours is
+``render_indexed`` followed by ``encode_indexed_png``; the baseline is gymnasium's own
+``render()`` (for the grids, which gymnasium does not have, our RGB ``render()``) followed by
+Pillow's PNG encoder at its default settings. Run: ``python benchmarks/frames.py --frames 500``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import io
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from PIL import Image
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from envs.frames import encode_indexed_png  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Case:
+    """One environment to measure."""
+
+    name: str
+    entry: str
+    """``module:Class`` of our env."""
+    baseline_id: str | None
+    """Gymnasium id whose ``render()`` is the baseline; None: our own ``render()``."""
+    policy: str
+    """``random``, ``oracle`` (Mountain Car) or ``heuristic`` (Lunar Lander)."""
+
+
+CASES = (
+    Case("gridworld", "envs.gridworld:Gridworld", None, "random"),
+    Case("taxi", "envs.taxi:Taxi", None, "random"),
+    Case("mountain_car", "envs.mountain_car:MountainCar", "MountainCar-v0", "oracle"),
+    Case("lunar_lander", "envs.lunar_lander:LunarLander", "LunarLander-v3", "heuristic"),
+)
+
+
+@dataclass
+class Timings:
+    """Summed seconds and bytes over the measured frames."""
+
+    render: float = 0.0
+    encode: float = 0.0
+    size: int = 0
+    base_render: float = 0.0
+    base_encode: float = 0.0
+    base_size: int = 0
+    frames: int = 0
+
+
+def load_env(entry: str) -> Any:
+    """An instance of ``module:Class`` with rgb_array rendering, or None if it does not exist."""
+    module_name, cls_name = entry.split(":")
+    try:
+        cls = getattr(importlib.import_module(module_name), cls_name)
+    except (ImportError, AttributeError):
+        return None
+    try:
+        return cls(render_mode="rgb_array")
+    except TypeError:
+        return cls()
+
+
+def make_policy(case: Case, env: Any, seed: int) -> Callable[[Any], int]:
+    """The action chooser for the measured episodes."""
+    if case.policy == "oracle":
+        from envs.teachers.mountain_car_oracle import MountainCarOracle
+
+        oracle = MountainCarOracle()
+        return lambda obs: oracle.advice(env, obs)
+    if case.policy == "heuristic":
+        from gymnasium.envs.box2d.lunar_lander import heuristic
+
+        return lambda obs: int(heuristic(env, obs))
+    env.action_space.seed(seed)
+    return lambda obs: int(env.action_space.sample())
+
+
+def pillow_png(rgb: np.ndarray) -> bytes:
+    """Pillow's PNG of an RGB frame at default settings."""
+    buffer = io.BytesIO()
+    Image.fromarray(rgb).save(buffer, "PNG")
+    return buffer.getvalue()
+
+
+def measure(case: Case, env: Any, frames: int, seed: int) -> Timings:
+    """Time our pipeline and the baseline on the same ``frames`` states."""
+    import gymnasium as gym
+
+    base = gym.make(case.baseline_id, render_mode="rgb_array") if case.baseline_id else None
+    policy = make_policy(case, env, seed)
+    episode_seed = seed
+    obs, _ = env.reset(seed=episode_seed)
+    if base is not None:
+        base.reset(seed=episode_seed)
+    # Warm-up: caches (our background, pygame's display) are built once, not per frame.
+    env.render_indexed()
+    if base is not None:
+        base.render()
+
+    t = Timings()
+    clock = time.perf_counter
+    for _ in range(frames):
+        start = clock()
+        index, palette = env.render_indexed()
+        rendered = clock()
+        png = encode_indexed_png(index, palette)
+        encoded = clock()
+        t.render += rendered - start
+        t.encode += encoded - rendered
+        t.size += len(png)
+
+        start = clock()
+        rgb = base.render() if base is not None else env.render()
+        rendered = clock()
+        base_png = pillow_png(rgb)
+        encoded = clock()
+        t.base_render += rendered - start
+        t.base_encode += encoded - rendered
+        t.base_size += len(base_png)
+        t.frames += 1
+
+        action = policy(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if base is not None:
+            base.step(action)
+        if terminated or truncated:
+            episode_seed += 1
+            obs, _ = env.reset(seed=episode_seed)
+            if base is not None:
+                base.reset(seed=episode_seed)
+    if base is not None:
+        base.close()
+    return t
+
+
+def print_table(rows: list[tuple[str, Timings]]) -> None:
+    """Milliseconds per frame and bytes per frame, ours next to the baseline."""
+    header = (
+        f"{'env':<13} {'render':>7} {'encode':>7} {'total':>7} {'bytes':>7} │"
+        f" {'base render':>11} {'base PNG':>9} {'base total':>10} {'bytes':>7} │ {'speed-up':>8}"
+    )
+    print("ms per frame; ours = render_indexed + palette PNG, base = render() + Pillow PNG")
+    print(header)
+    print("─" * len(header))
+    for name, t in rows:
+        n = t.frames
+        ours = (t.render + t.encode) / n * 1e3
+        base = (t.base_render + t.base_encode) / n * 1e3
+        print(
+            f"{name:<13} {t.render / n * 1e3:7.3f} {t.encode / n * 1e3:7.3f} {ours:7.3f}"
+            f" {t.size // n:7d} │ {t.base_render / n * 1e3:11.3f} {t.base_encode / n * 1e3:9.3f}"
+            f" {base:10.3f} {t.base_size // n:7d} │ {base / ours:7.1f}x"
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Measure every env that exists and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--frames", type=int, default=300, help="frames measured per env")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument(
+        "--envs", nargs="*", default=[c.name for c in CASES], help="which envs to measure"
+    )
+    args = parser.parse_args(argv)
+    if args.frames < 1:
+        parser.error("--frames must be at least 1")
+
+    rows = []
+    for case in CASES:
+        if case.name not in args.envs:
+            continue
+        env = load_env(case.entry)
+        if env is None:
+            print(f"skipping {case.name}: {case.entry} is not available")
+            continue
+        rows.append((case.name, measure(case, env, args.frames, args.seed)))
+        env.close()
+    if rows:
+        print_table(rows)
+
+
+if __name__ == "__main__":
+    main()

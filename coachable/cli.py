@@ -1,0 +1,55 @@
+"""The ``coachable`` command: one entry point, a subcommand per job, ``--help`` on each."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable, Sequence
+
+from coachable import demo, envs_command
+
+Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
+
+COMMANDS: list[Command] = [
+    (
+        "envs",
+        "list the environments with their study metadata",
+        envs_command.add_arguments,
+        envs_command.run,
+    ),
+    (
+        "demo",
+        "run a teacher-driven training and write the last episode as an animation",
+        demo.add_arguments,
+        demo.run,
+    ),
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="coachable",
+        description="Coachable: user studies of interactive reinforcement learning.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name, help_text, add_arguments, run in COMMANDS:
+        p = sub.add_parser(name, help=help_text, description=help_text)
+        add_arguments(p)
+        p.set_defaults(run=run)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv`` and run the chosen subcommand; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except (ValueError, FileNotFoundError) as err:
+        print(f"coachable {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

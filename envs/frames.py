@@ -1,0 +1,142 @@
+"""Frames as a participant's browser and a recording receive them: palette PNGs and drawn overlays.
+
+Every env renders a small palette index image (``render_indexed``). A palette PNG of it is a few
+kilobytes and encodes in well under a millisecond: the rows go through zlib at its fastest level
+with run-length matching and no PNG row filter, which suits index images (long runs of one
+colour) -- as fast as zlib's default strategy and about half the bytes -- and the chunks are
+written directly (``benchmarks/frames.py`` compares this with Pillow).
+
+The live page draws the planned-action overlay itself from ``Overlay.to_json()``; ``draw_overlay``
+draws the same picture into RGB frames for recordings and figures.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from typing import Any
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from envs.study import Overlay
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+LIT_COLOR = (255, 196, 0)
+"""Fill of the lit arrow or segment (amber, visible on the light and the dark frames)."""
+FAINT_COLOR = (150, 150, 150)
+"""Outline of the arrows and segments that are not lit."""
+EDGE_COLOR = (40, 40, 40)
+"""Outline of the lit arrow or segment."""
+
+
+def _chunk(kind: bytes, data: bytes) -> bytes:
+    """One PNG chunk: length, type, data, CRC over type and data."""
+    crc = zlib.crc32(data, zlib.crc32(kind))
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", crc)
+
+
+def _deflate(data: bytes, level: int) -> bytes:
+    """zlib stream of ``data`` with run-length matching only (Z_RLE)."""
+    compressor = zlib.compressobj(level, zlib.DEFLATED, 15, 8, zlib.Z_RLE)
+    return compressor.compress(data) + compressor.flush()
+
+
+def encode_indexed_png(index: np.ndarray, palette: bytes, level: int = 1) -> bytes:
+    """A palette PNG of an index image (H×W uint8) with ``palette`` (3·k bytes, k ≤ 256)."""
+    if index.ndim != 2 or index.dtype != np.uint8:
+        raise ValueError(f"index image must be 2-D uint8, got {index.dtype} {index.shape}")
+    n_colors = len(palette) // 3
+    if len(palette) % 3 or not 1 <= n_colors <= 256:
+        raise ValueError(f"palette must hold 1 to 256 RGB triples, got {len(palette)} bytes")
+    h, w = index.shape
+    # Filter type 0 (none) on every row: a zero byte in front of each row. Eight bits per index
+    # even for small palettes: packing 2 or 4 bits per pixel costs more time than zlib saves.
+    raw = np.zeros((h, w + 1), dtype=np.uint8)
+    raw[:, 1:] = index
+    header = struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0)
+    return b"".join(
+        (
+            PNG_SIGNATURE,
+            _chunk(b"IHDR", header),
+            _chunk(b"PLTE", bytes(palette)),
+            _chunk(b"IDAT", _deflate(raw.tobytes(), level)),
+            _chunk(b"IEND", b""),
+        )
+    )
+
+
+def encode_png(env: Any) -> bytes:
+    """The env's current frame as a palette PNG, from ``env.render_indexed()``."""
+    index, palette = env.render_indexed()
+    return encode_indexed_png(index, palette)
+
+
+def _segments(draw: ImageDraw.ImageDraw, overlay: Overlay) -> None:
+    """A box of width ``size`` centred at the anchor, one segment per slot, the lit one filled."""
+    n = len(overlay.slots)
+    height = max(6, overlay.size // 4)
+    left = overlay.x - overlay.size // 2
+    top = overlay.y - height // 2
+    seg_w = overlay.size / n
+    for i in range(n):
+        x0 = round(left + i * seg_w)
+        x1 = round(left + (i + 1) * seg_w) - 1
+        box = (x0, top, x1, top + height - 1)
+        if i == overlay.lit:
+            draw.rectangle(box, fill=LIT_COLOR, outline=EDGE_COLOR)
+        else:
+            draw.rectangle(box, outline=FAINT_COLOR)
+
+
+_DIRECTIONS = {"up": (0, -1), "right": (1, 0), "down": (0, 1), "left": (-1, 0)}
+
+
+def _arrow(centre: tuple[float, float], direction: tuple[int, int], half: float) -> list[tuple]:
+    """A triangle centred at ``centre`` pointing along ``direction`` (a unit grid vector)."""
+    cx, cy = centre
+    dx, dy = direction
+    tip = (cx + dx * half, cy + dy * half)
+    # The base is perpendicular to the direction, behind the centre.
+    bx, by = cx - dx * half, cy - dy * half
+    return [tip, (bx - dy * half, by + dx * half), (bx + dy * half, by - dx * half)]
+
+
+def _arrows(draw: ImageDraw.ImageDraw, overlay: Overlay) -> None:
+    """One arrow per slot at distance ``size`` from the anchor, pointing outward, lit one filled."""
+    half = max(3.0, overlay.size / 3)
+    for i, slot in enumerate(overlay.slots):
+        if slot not in _DIRECTIONS:
+            raise ValueError(f"arrow slot {slot!r} is not one of {tuple(_DIRECTIONS)}")
+        dx, dy = _DIRECTIONS[slot]
+        centre = (overlay.x + dx * overlay.size, overlay.y + dy * overlay.size)
+        points = _arrow(centre, (dx, dy), half)
+        if i == overlay.lit:
+            draw.polygon(points, fill=LIT_COLOR, outline=EDGE_COLOR)
+        else:
+            draw.polygon(points, outline=FAINT_COLOR)
+
+
+def draw_overlay(rgb: np.ndarray, overlay: Overlay) -> np.ndarray:
+    """A copy of the RGB frame ``rgb`` with the planned-action overlay drawn into it."""
+    image = Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8))
+    draw = ImageDraw.Draw(image)
+    if overlay.kind == "segments":
+        _segments(draw, overlay)
+    elif overlay.kind == "arrows":
+        _arrows(draw, overlay)
+    else:
+        raise ValueError(f"unknown overlay kind {overlay.kind!r}")
+    return np.asarray(image).copy()
+
+
+def frame_with_overlay(env: Any, action: int | None) -> np.ndarray:
+    """The env's RGB frame with the overlay of planned ``action`` drawn into it."""
+    return draw_overlay(env.render(), env.planned_overlay(action))
+
+
+def rgb_from_indexed(index: np.ndarray, palette: bytes) -> np.ndarray:
+    """The RGB image (H×W×3 uint8) an index image and its palette stand for."""
+    colors = np.frombuffer(palette, dtype=np.uint8).reshape(-1, 3)
+    return colors[index]

@@ -1,0 +1,124 @@
+"""Palette PNG encoding and planned-action overlays."""
+
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from envs.frames import (
+    FAINT_COLOR,
+    LIT_COLOR,
+    draw_overlay,
+    encode_indexed_png,
+    encode_png,
+    frame_with_overlay,
+    rgb_from_indexed,
+)
+from envs.mountain_car import MountainCar
+from envs.study import Overlay
+
+PALETTE = bytes([255, 255, 255, 0, 0, 0, 200, 30, 40])
+
+
+def decode(png: bytes) -> Image.Image:
+    image = Image.open(io.BytesIO(png))
+    image.load()
+    return image
+
+
+def test_encode_indexed_png_round_trips_indices_and_palette():
+    index = np.zeros((7, 11), dtype=np.uint8)
+    index[2:5, 3:9] = 1
+    index[6, 10] = 2
+    image = decode(encode_indexed_png(index, PALETTE))
+    assert image.mode == "P"
+    assert image.size == (11, 7)
+    np.testing.assert_array_equal(np.asarray(image), index)
+    rgb = np.asarray(image.convert("RGB"))
+    assert tuple(rgb[6, 10]) == (200, 30, 40)
+    assert tuple(rgb[3, 4]) == (0, 0, 0)
+    assert tuple(rgb[0, 0]) == (255, 255, 255)
+
+
+def test_encode_indexed_png_rejects_bad_input():
+    with pytest.raises(ValueError, match="2-D uint8"):
+        encode_indexed_png(np.zeros((4, 4), dtype=np.int64), PALETTE)
+    with pytest.raises(ValueError, match="RGB triples"):
+        encode_indexed_png(np.zeros((4, 4), dtype=np.uint8), PALETTE[:-1])
+
+
+def test_rgb_from_indexed_looks_up_the_palette():
+    index = np.array([[0, 2], [1, 0]], dtype=np.uint8)
+    rgb = rgb_from_indexed(index, PALETTE)
+    assert rgb.shape == (2, 2, 3) and rgb.dtype == np.uint8
+    assert tuple(rgb[0, 1]) == (200, 30, 40)
+    assert tuple(rgb[1, 0]) == (0, 0, 0)
+
+
+def test_encode_png_of_an_env_decodes_to_its_render():
+    env = MountainCar(render_mode="rgb_array")
+    env.reset(seed=3)
+    for _ in range(20):
+        env.step(2)
+    png = encode_png(env)
+    assert png.startswith(b"\x89PNG\r\n\x1a\n")
+    np.testing.assert_array_equal(np.asarray(decode(png).convert("RGB")), env.render())
+
+
+def white(h: int = 100, w: int = 200) -> np.ndarray:
+    return np.full((h, w, 3), 255, dtype=np.uint8)
+
+
+def test_segments_light_only_the_planned_slot():
+    frame = white()
+    # Box 60 px wide centred at x=100: segments span 70-89, 90-109, 110-129.
+    overlay = Overlay("segments", x=100, y=50, size=60, slots=("left", "none", "right"), lit=2)
+    drawn = draw_overlay(frame, overlay)
+    assert tuple(drawn[50, 120]) == LIT_COLOR
+    assert tuple(drawn[50, 100]) == (255, 255, 255)
+    assert tuple(drawn[50, 80]) == (255, 255, 255)
+    # The unlit segments are outlined faintly; the input frame is untouched.
+    assert tuple(drawn[50, 70]) == FAINT_COLOR
+    assert (frame == 255).all()
+
+    left = draw_overlay(frame, Overlay("segments", 100, 50, 60, ("left", "none", "right"), 0))
+    assert tuple(left[50, 80]) == LIT_COLOR
+    assert tuple(left[50, 120]) == (255, 255, 255)
+
+
+def test_segments_with_nothing_planned_light_nothing():
+    drawn = draw_overlay(white(), Overlay("segments", 100, 50, 60, ("a", "b", "c"), None))
+    assert not (drawn == LIT_COLOR).all(axis=2).any()
+    assert (drawn == FAINT_COLOR).all(axis=2).any()
+
+
+def test_arrows_light_the_planned_direction():
+    slots = ("up", "right", "down", "left")
+    drawn = draw_overlay(white(), Overlay("arrows", x=100, y=50, size=20, slots=slots, lit=1))
+    # Arrow centres lie 20 px from the anchor in each direction.
+    assert tuple(drawn[50, 120]) == LIT_COLOR
+    for y, x in ((30, 100), (70, 100), (50, 80)):
+        assert tuple(drawn[y, x]) == (255, 255, 255)
+    lit_cols = np.nonzero((drawn == LIT_COLOR).all(axis=2))[1]
+    assert lit_cols.min() > 100
+
+    up = draw_overlay(white(), Overlay("arrows", 100, 50, 20, slots, lit=0))
+    lit_rows = np.nonzero((up == LIT_COLOR).all(axis=2))[0]
+    assert tuple(up[30, 100]) == LIT_COLOR and lit_rows.max() < 50
+
+
+def test_arrows_reject_unknown_directions():
+    with pytest.raises(ValueError, match="sideways"):
+        draw_overlay(white(), Overlay("arrows", 100, 50, 20, ("sideways",), 0))
+
+
+def test_frame_with_overlay_draws_the_env_overlay_on_its_render():
+    env = MountainCar(render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = frame_with_overlay(env, 0)
+    expected = draw_overlay(env.render(), env.planned_overlay(0))
+    np.testing.assert_array_equal(frame, expected)
+    assert (frame == LIT_COLOR).all(axis=2).any()
