@@ -5,11 +5,12 @@ Lunar Lander experiments (two hidden layers of 150 and 120 units, no further fea
 :class:`NetworkLearner` is the common part of Double DQN, DeepTAMER and DeepAdvice: the network, its
 Adam optimiser, a replay memory and the numpy generator that samples from it.
 
-Threads: ``torch.set_num_threads`` is left to the caller; one thread is best for these sizes (8
-inputs, 150/120 hidden units, batch 64). The matrices are too small for a second thread to gain more
-than a few percent, and when other processes compete for the cores the threads wait on each other:
-single updates then take tens of milliseconds instead of one. ``benchmarks/dqn.py --threads 1 2``
-measures it on the machine at hand.
+Threads: importing this module sets torch to one thread (``COACHABLE_TORCH_THREADS`` overrides),
+because one thread is best for these sizes (8 inputs, 150/120 hidden units, batch 64) and every
+simulation worker and live-session worker runs its own agents. The matrices are too small for a
+second thread to gain more than a few percent, and when other processes compete for the cores
+the threads wait on each other: single updates then take tens of milliseconds instead of one.
+``benchmarks/dqn.py --threads 1 2`` measures it on the machine at hand.
 
 Pickling stores the networks and the optimiser as state dicts (plain tensors) instead of the torch
 objects themselves, so a saved learning state holds data only and restores to exactly the same
@@ -19,6 +20,7 @@ parameters, optimiser moments and replay randomness.
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Sequence
 
 import numpy as np
@@ -26,6 +28,8 @@ import torch
 from torch import nn
 
 from agents.replay import ReplayMemory
+
+torch.set_num_threads(int(os.environ.get("COACHABLE_TORCH_THREADS", "1")))
 
 ACTIVATIONS: dict[str, type[nn.Module]] = {"relu": nn.ReLU, "tanh": nn.Tanh, "elu": nn.ELU}
 
