@@ -135,12 +135,15 @@ class FusionAgent:
     # -- planning ---------------------------------------------------------------------------
 
     def _plan(self) -> int:
-        allowed = np.ones(self.n_actions, dtype=bool)
-        for a in self.vetoed:
-            allowed[a] = False
-        if not allowed.any():
-            allowed[:] = True
-        action = self.policy.explore(self.rng, allowed) if self.learning else None
+        allowed = None
+        if self.vetoed and len(self.vetoed) < self.n_actions:
+            allowed = np.ones(self.n_actions, dtype=bool)
+            allowed[list(self.vetoed)] = False
+        action = None
+        if self.learning and self.policy.start + self.policy.end > 0.0:
+            action = self.policy.explore(
+                self.rng, allowed if allowed is not None else np.ones(self.n_actions, bool)
+            )
         if action is None:
             weights = self.weights()
             self.last_weights = weights

@@ -11,25 +11,28 @@ import numpy as np
 HUMAN_MODELS = ("f", "a", "a_s")
 
 
-def argmax_random(values: np.ndarray, rng: np.random.Generator, allowed: np.ndarray) -> int:
-    """The index of the largest allowed value, ties broken at random."""
-    masked = np.where(allowed, values, -np.inf)
-    best = np.flatnonzero(masked == masked.max())
-    return int(best[0] if len(best) == 1 else rng.choice(best))
+def argmax_random(
+    values: np.ndarray, rng: np.random.Generator, allowed: np.ndarray | None = None
+) -> int:
+    """The index of the largest allowed value (None: all allowed), ties broken at random."""
+    if allowed is not None and not allowed.all():
+        values = np.where(allowed, values, -np.inf)
+    best = np.flatnonzero(values == values.max())
+    return int(best[0]) if best.size == 1 else int(rng.choice(best))
 
 
 def action_biasing(
     values: dict[str, np.ndarray],
     weights: dict[str, float],
     rng: np.random.Generator,
-    allowed: np.ndarray,
+    allowed: np.ndarray | None = None,
 ) -> int:
     """argmax_a sum_m w_m M(s, a) (thesis 3.1, Action Biasing)."""
-    n = len(allowed)
-    total = np.zeros(n)
-    for name, w in weights.items():
-        if w != 0.0 and name in values:
-            total += w * values[name]
+    used = [(w, values[name]) for name, w in weights.items() if w != 0.0 and name in values]
+    if len(used) == 1 and used[0][0] > 0.0:
+        # One model with a positive weight: its argmax, without the arithmetic.
+        return argmax_random(used[0][1], rng, allowed)
+    total = sum((w * v for w, v in used), np.zeros(len(next(iter(values.values())))))
     return argmax_random(total, rng, allowed)
 
 
@@ -46,7 +49,7 @@ def control_sharing(
     values: dict[str, np.ndarray],
     weights: dict[str, float],
     rng: np.random.Generator,
-    allowed: np.ndarray,
+    allowed: np.ndarray | None = None,
 ) -> int:
     """Follow one model's argmax, chosen with the Control Sharing probabilities."""
     probs = control_sharing_probabilities(weights)
