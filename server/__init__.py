@@ -1,0 +1,1 @@
+"""The study server: studies, participants and their live training sessions."""
