@@ -1,11 +1,12 @@
-# Coachable: `make serve` runs the main job, `make test` runs the whole suite.
+# Coachable: `make serve` runs the study server with a demo study, `make test` runs the suite.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: serve test lint bench clean
+.PHONY: serve test lint bench browser clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -21,10 +22,15 @@ $(DEV_STAMP): $(STAMP)
 	$(BIN)/pip install --quiet -e '.[dev,ray]'
 	touch $@
 
+# The browser tests drive Debian's Chromium (never a downloaded browser build).
+browser:
+	@command -v chromium >/dev/null || { $(SUDO) apt-get update -qq && \
+		$(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
+
 serve: $(STAMP)
 	$(BIN)/coachable demo mountain_car --out demo
 
-test: $(DEV_STAMP)
+test: $(DEV_STAMP) browser
 	$(BIN)/python -m pytest -q
 
 lint: $(DEV_STAMP)
@@ -33,6 +39,7 @@ lint: $(DEV_STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/frames.py
+	$(BIN)/python benchmarks/agents.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

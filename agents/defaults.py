@@ -18,9 +18,14 @@ GRID_RBF = {"kind": "rbf", "dims": [0, 1]}
 """One Gaussian per cell over (row, col): smooth in the position, unlike one-hot."""
 TAXI_RBF = {
     "kind": "product",
-    "parts": [{"kind": "rbf", "dims": [0, 1]}, {"kind": "onehot", "dims": [2, 3, 4]}],
+    "parts": [
+        {"kind": "rbf", "dims": [0, 1], "width": 0.4},
+        {"kind": "onehot", "dims": [2, 3, 4]},
+    ],
 }
-"""RBFs over the taxi's position times one-hot of the picked passengers."""
+"""RBFs over the taxi's position times one-hot of the picked passengers. Width 0.4 cells: with
+the default of one cell, values leak through the walls and into the fires' neighbours, and
+Advice and TAMER drive into fires that the thesis's models avoid (5.2.2, figure 5.6)."""
 MC_TILES = {"kind": "tiles", "tilings": 8, "tiles": [8, 8]}
 MC_RBF = {"kind": "rbf", "centres": [10, 10]}
 NORMALISED = {"kind": "normalised"}

@@ -6,7 +6,16 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from coachable import demo, envs_command
+from coachable import (
+    admin_command,
+    db_command,
+    demo,
+    envs_command,
+    export_command,
+    serve_command,
+    simulate_command,
+    sweep_command,
+)
 
 Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
 
@@ -22,6 +31,42 @@ COMMANDS: list[Command] = [
         "run a teacher-driven training and write the last episode as an animation",
         demo.add_arguments,
         demo.run,
+    ),
+    (
+        "simulate",
+        "run an experiment file with a simulated teacher; write data and figures",
+        simulate_command.add_arguments,
+        simulate_command.run,
+    ),
+    (
+        "sweep",
+        "grid search over hyperparameters; report the best setting per algorithm",
+        sweep_command.add_arguments,
+        sweep_command.run,
+    ),
+    (
+        "serve",
+        "run the study server (participant pages and live training sessions)",
+        serve_command.add_arguments,
+        serve_command.run,
+    ),
+    (
+        "db",
+        "migrate the study database (coachable db upgrade)",
+        db_command.add_arguments,
+        db_command.run,
+    ),
+    (
+        "admin",
+        "create a dashboard account (coachable admin create NAME)",
+        admin_command.add_arguments,
+        admin_command.run,
+    ),
+    (
+        "export",
+        "write a study's data as tidy CSV and JSON (coachable export STUDY --out DIR)",
+        export_command.add_arguments,
+        export_command.run,
     ),
 ]
 

@@ -1,0 +1,54 @@
+"""``coachable admin create NAME``: a dashboard account, its password hashed with argon2."""
+
+from __future__ import annotations
+
+import argparse
+import getpass
+import sys
+
+from coachable.serve_command import settings_from
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``coachable admin``."""
+    parser.add_argument("action", choices=("create",), help="create: a new dashboard account")
+    parser.add_argument("username", help="the account's login name")
+    parser.add_argument(
+        "--password-stdin",
+        action="store_true",
+        help="read the password from the first line of standard input instead of asking",
+    )
+    parser.add_argument(
+        "--db",
+        default=None,
+        help="the SQLite file (default: ./coachable.db) or a database URL (also: DATABASE_URL)",
+    )
+
+
+def read_password(from_stdin: bool) -> str:
+    """The new password: one line of stdin, or typed twice at a prompt."""
+    if from_stdin:
+        return sys.stdin.readline().rstrip("\n")
+    password = getpass.getpass("password: ")
+    if getpass.getpass("again: ") != password:
+        raise ValueError("password: the two entries differ")
+    return password
+
+
+def run(args: argparse.Namespace) -> int:
+    """Create the account in the study database (migrating the embedded file first)."""
+    from server.admin.accounts import create_admin
+    from server.db.engine import Database
+    from server.db.migrate import prepare
+
+    args.host = args.port = None
+    settings = settings_from(args)
+    password = read_password(args.password_stdin)
+    prepare(settings.url, settings.embedded)
+    db = Database(settings.url)
+    try:
+        db.call(create_admin, args.username, password)
+    finally:
+        db.close()
+    print(f"created dashboard account {args.username.strip()!r}")
+    return 0

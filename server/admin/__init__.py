@@ -1,0 +1,1 @@
+"""The researcher dashboard: accounts, study design, watching, results and export."""

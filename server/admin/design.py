@@ -1,0 +1,141 @@
+"""Studies as readable TOML files: templates, import with messages naming the field, export."""
+
+from __future__ import annotations
+
+import json
+import re
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from server.db.models import Study
+from server.studies.spec import StudySpec
+
+TEMPLATES = Path(__file__).resolve().parents[1] / "studies" / "templates"
+UNLIMITED = "unlimited"
+"""How a TOML file says ``interaction_limit = None`` (TOML has no null)."""
+
+
+class SpecError(ValueError):
+    """A study file that does not validate; ``messages`` name the field of each problem."""
+
+    def __init__(self, messages: list[str]) -> None:
+        super().__init__("; ".join(messages))
+        self.messages = messages
+
+
+def templates() -> dict[str, str]:
+    """The shipped study templates (the thesis's five user studies): slug → TOML text."""
+    return {p.stem: p.read_text(encoding="utf-8") for p in sorted(TEMPLATES.glob("*.toml"))}
+
+
+def field_path(loc: tuple[Any, ...]) -> str:
+    """A pydantic location as a reader writes it: ``conditions[1].env``."""
+    path = ""
+    for part in loc:
+        if isinstance(part, int):
+            path += f"[{part}]"
+        elif not re.fullmatch(r"[a-z_]+", str(part)) and path:
+            continue  # pydantic's union branch names, e.g. ``int`` or ``literal['env']``
+        else:
+            path += f".{part}" if path else str(part)
+    return path
+
+
+def error_messages(err: ValidationError) -> list[str]:
+    """One message per problem, each starting with the field it is about."""
+    messages = []
+    for e in err.errors():
+        where = field_path(tuple(e["loc"]))
+        text = str(e["msg"]).removeprefix("Value error, ")
+        if e["type"] == "value_error" and ":" in text:
+            # The spec's own checks already name the field inside the condition.
+            text = f"{where}.{text}" if where else text
+        elif where:
+            text = f"{where}: {text}"
+        messages.append(text)
+    return list(dict.fromkeys(messages))
+
+
+def spec_from_dict(data: dict[str, Any]) -> StudySpec:
+    """A validated study from plain data; SpecError with field-named messages."""
+    for condition in data.get("conditions", []) if isinstance(data.get("conditions"), list) else []:
+        if isinstance(condition, dict) and condition.get("interaction_limit") == UNLIMITED:
+            condition["interaction_limit"] = None
+    try:
+        return StudySpec.model_validate(data)
+    except ValidationError as err:
+        raise SpecError(error_messages(err)) from None
+
+
+def spec_from_toml(text: str) -> StudySpec:
+    """A validated study from a TOML file's text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError([f"toml: {err}"]) from None
+    return spec_from_dict(data)
+
+
+def spec_of_study(study: Study) -> StudySpec:
+    """The spec a stored study was made from (the env defaults as they were filled in)."""
+    return StudySpec(
+        slug=study.slug,
+        name=study.name,
+        description=study.description,
+        languages=study.languages,
+        condition_order=study.condition_order,
+        is_open=study.is_open,
+        conditions=[
+            {
+                "name": c.name,
+                "env": c.env,
+                "algorithm": c.algorithm,
+                "hyperparameters": c.hyperparameters,
+                "interaction": c.interaction,
+                "veto": c.veto,
+                "step_wait_ms": c.step_wait_ms,
+                "interaction_limit": c.interaction_limit,
+                "episodes_per_run": c.episodes_per_run,
+                "runs": c.runs,
+                "familiarization": c.familiarization,
+                "resettable": c.resettable,
+                "stoppable": c.stoppable,
+                "countdown_s": c.countdown_s,
+            }
+            for c in study.conditions
+        ],
+    )
+
+
+def toml_value(value: Any) -> str:
+    """One value in TOML syntax (strings as JSON strings, which TOML reads the same)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def spec_to_toml(spec: StudySpec) -> str:
+    """The study as a TOML file that ``spec_from_toml`` reads back to the same spec."""
+    data = spec.model_dump()
+    conditions = data.pop("conditions")
+    lines = [f"{k} = {toml_value(v)}" for k, v in data.items()]
+    for condition in conditions:
+        lines += ["", "[[conditions]]"]
+        for key, value in condition.items():
+            if key == "interaction_limit" and value is None:
+                value = UNLIMITED
+            if value is None or (key == "hyperparameters" and not value):
+                continue
+            lines.append(f"{key} = {toml_value(value)}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,138 @@
+"""A study's training runs read from the database into plain records for the statistics."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from envs import study_info
+from server.db.models import (
+    Condition,
+    Episode,
+    Evaluation,
+    Interaction,
+    Participant,
+    QuestionnaireResponse,
+    Study,
+    TrainingRun,
+)
+
+
+@dataclass
+class RunRecord:
+    """One training run: its episodes' returns and interactions, duration and evaluation."""
+
+    run_id: int
+    participant_id: int
+    participant: str
+    """The participant's anonymous code."""
+    condition: int
+    """The condition's position in the study."""
+    number: int
+    """The try: 1..runs."""
+    status: str
+    returns: list[float] = field(default_factory=list)
+    """Returns of the counted episodes, by episode number."""
+    interactions: list[Counter[str]] = field(default_factory=list)
+    """Per counted episode: accepted interactions by label (good, bad, advice:<action>, veto)."""
+    duration_s: float | None = None
+    evaluation: list[float] | None = None
+    """The returns of the finished evaluation of the learned model, if there is one."""
+    evaluation_success: list[bool] | None = None
+    evaluation_pending: bool = False
+
+    @property
+    def finished_early(self) -> bool:
+        """The participant ended the run before its last episode."""
+        return self.status == "finished_early"
+
+    def interactions_per_episode(self) -> list[int]:
+        """All accepted interactions per counted episode."""
+        return [sum(c.values()) for c in self.interactions]
+
+
+def interaction_label(kind: str, value: int | None, action: int | None, actions: list[str]) -> str:
+    """How the results name an interaction: good/bad feedback, advice per action, veto."""
+    if kind == "feedback":
+        return "good" if (value or 0) > 0 else "bad"
+    if kind == "advice":
+        name = actions[action] if action is not None and 0 <= action < len(actions) else action
+        return f"advice:{name}"
+    return kind
+
+
+def study_by_slug(session: Session, slug: str) -> Study | None:
+    """The study with link ``slug``."""
+    return session.scalar(select(Study).where(Study.slug == slug))
+
+
+def load_runs(session: Session, study: Study) -> list[RunRecord]:
+    """Every training run of the study's participants (familiarizations left out)."""
+    conditions = {
+        c.id: c for c in session.scalars(select(Condition).where(Condition.study_id == study.id))
+    }
+    actions = {cid: [a.name for a in study_info(c.env).actions] for cid, c in conditions.items()}
+    query = (
+        select(TrainingRun, Participant.code)
+        .join(Participant, Participant.id == TrainingRun.participant_id)
+        .where(Participant.study_id == study.id, TrainingRun.kind == "training")
+        .order_by(TrainingRun.participant_id, TrainingRun.condition_id, TrainingRun.number)
+    )
+    records: list[RunRecord] = []
+    for run, code in session.execute(query):
+        condition = conditions[run.condition_id]
+        record = RunRecord(
+            run.id, run.participant_id, code, condition.position, run.number, run.status
+        )
+        if run.ended_at is not None:
+            record.duration_s = (run.ended_at - run.started_at).total_seconds()
+        episodes = session.scalars(
+            select(Episode).where(Episode.run_id == run.id, Episode.counted).order_by(Episode.index)
+        ).all()
+        # An interrupted episode is played again under its number: the last one counts.
+        by_number = {e.number: e for e in episodes}
+        ordered = [by_number[k] for k in sorted(by_number)]
+        slot = {e.id: i for i, e in enumerate(ordered)}
+        record.returns = [e.ret for e in ordered]
+        record.interactions = [Counter() for _ in ordered]
+        rows = session.execute(
+            select(
+                Interaction.episode_id, Interaction.kind, Interaction.value, Interaction.action
+            ).where(Interaction.run_id == run.id, Interaction.accepted)
+        )
+        for episode_id, kind, value, action in rows:
+            if episode_id in slot:
+                label = interaction_label(kind, value, action, actions[run.condition_id])
+                record.interactions[slot[episode_id]][label] += 1
+        evaluation = session.scalar(
+            select(Evaluation).where(Evaluation.run_id == run.id).order_by(Evaluation.id.desc())
+        )
+        if evaluation is not None and evaluation.status == "done" and evaluation.returns:
+            record.evaluation = [float(r) for r in evaluation.returns]
+            record.evaluation_success = [bool(s) for s in evaluation.successes]
+        elif evaluation is not None and evaluation.status in ("pending", "running"):
+            record.evaluation_pending = True
+        records.append(record)
+    return records
+
+
+def load_answers(session: Session, study: Study) -> list[tuple[str, int | None, dict[str, Any]]]:
+    """Every questionnaire response of the study: (name, condition position, answers)."""
+    positions = {
+        c.id: c.position
+        for c in session.scalars(select(Condition).where(Condition.study_id == study.id))
+    }
+    query = (
+        select(QuestionnaireResponse)
+        .join(Participant, Participant.id == QuestionnaireResponse.participant_id)
+        .where(Participant.study_id == study.id)
+        .order_by(QuestionnaireResponse.id)
+    )
+    return [
+        (r.name, positions.get(r.condition_id) if r.condition_id else None, r.answers)
+        for r in session.scalars(query)
+    ]

@@ -1,0 +1,87 @@
+"""The study server as an ASGI app: ``create_app(settings)``.
+
+Creating the app checks the database: the embedded SQLite file is created and migrated, any
+other database must already be at the latest revision (``coachable db upgrade``), and an
+empty database gets the demo study. Starting it (the lifespan) starts the worker processes,
+the step writer and the live sessions' hub; stopping it stops them in reverse order.
+"""
+
+from __future__ import annotations
+
+import gc
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI, WebSocket
+
+from server.admin.routes import router as admin_router
+from server.db.engine import Database
+from server.db.migrate import prepare
+from server.live.clock import ServerClock
+from server.live.connection import live_endpoint
+from server.live.hub import LiveHub
+from server.live.workers import WorkerPool
+from server.live.writer import StepWriter
+from server.participants.routes import router as participants_router
+from server.settings import Settings
+from server.studies.routes import router as studies_router
+from server.studies.service import seed_demo
+from server.web import mount_web
+
+
+def freeze_heap() -> None:
+    """Exempt everything imported so far from garbage collection.
+
+    torch, numpy and the rest leave a few hundred thousand long-lived objects; a full collection
+    walks them all and stops the event loop for over 100 ms, which a participant sees as a
+    stalled frame. Frozen, a collection only walks what the sessions allocate.
+    """
+    gc.collect()
+    gc.freeze()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The app for ``settings``; raises ``SchemaNotCurrent`` if the database needs upgrading."""
+    settings = settings or Settings()
+    revision = prepare(settings.url, settings.embedded)
+    db = Database(settings.url)
+    if settings.seed_demo:
+        db.call(seed_demo)
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        pool = WorkerPool(settings.workers)
+        await pool.start()
+        writer = StepWriter(db, settings.writer_interval)
+        writer.start()
+        app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock)
+        freeze_heap()
+        try:
+            yield
+        finally:
+            await app.state.hub.close()
+            await writer.close()
+            await pool.close()
+            db.close()
+
+    app = FastAPI(title="Coachable", version="0.1.0", lifespan=lifespan)
+    app.state.settings = settings
+    app.state.db = db
+    app.state.clock = ServerClock()
+    app.state.revision = revision
+    app.include_router(studies_router)
+    app.include_router(participants_router)
+    app.include_router(admin_router)
+
+    @app.get("/api/health", tags=["server"])
+    async def health() -> dict[str, Any]:
+        """The server is up; the schema revision it runs on."""
+        return {"status": "ok", "schema": revision}
+
+    @app.websocket("/ws/live")
+    async def live(websocket: WebSocket) -> None:
+        await live_endpoint(websocket, websocket.app.state.hub)
+
+    mount_web(app)
+    return app

@@ -1,0 +1,333 @@
+"""The study data as tables: what a researcher analyses and what a resumed session needs.
+
+Times named ``t_*`` are seconds on the server's clock (Unix epoch, advanced by the monotonic
+clock); ``t_browser`` and ``t_shown_browser`` keep the browser's raw timestamps in seconds on the
+browser's clock. ``created_at``-style columns are wall-clock datetimes in UTC.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Double,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+
+def utcnow() -> datetime:
+    """The current wall-clock time in UTC, for row timestamps."""
+    return datetime.now(UTC)
+
+
+class Base(DeclarativeBase):
+    """The declarative base of every table."""
+
+    type_annotation_map = {
+        dict[str, Any]: JSON,
+        list[Any]: JSON,
+        datetime: DateTime(timezone=True),
+        float: Double,
+    }
+
+
+class Study(Base):
+    """A user study: its link, languages, conditions and how conditions are ordered."""
+
+    __tablename__ = "study"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    slug: Mapped[str] = mapped_column(String(64), unique=True)
+    name: Mapped[str] = mapped_column(String(200))
+    description: Mapped[str] = mapped_column(Text, default="")
+    languages: Mapped[list[Any]] = mapped_column(default=lambda: ["en", "de"])
+    condition_order: Mapped[str] = mapped_column(String(16), default="random")
+    """``random`` per participant, ``latin`` (balanced Latin square) or ``fixed``."""
+    is_open: Mapped[bool] = mapped_column(Boolean, default=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+    conditions: Mapped[list[Condition]] = relationship(
+        back_populates="study", order_by="Condition.position", cascade="all, delete-orphan"
+    )
+
+
+class Condition(Base):
+    """One way of training within a study: env, algorithm, interaction kind and the pacing."""
+
+    __tablename__ = "condition"
+    __table_args__ = (UniqueConstraint("study_id", "position"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id", ondelete="CASCADE"))
+    position: Mapped[int] = mapped_column(Integer)
+    name: Mapped[str] = mapped_column(String(100))
+    env: Mapped[str] = mapped_column(String(40))
+    algorithm: Mapped[str] = mapped_column(String(40))
+    hyperparameters: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    """Overrides of the algorithm's defaults on the env (``agents.registry.resolve_config``)."""
+    interaction: Mapped[str] = mapped_column(String(16))
+    """``feedback``, ``advice`` or ``both``."""
+    veto: Mapped[bool | None] = mapped_column(Boolean, nullable=True, default=None)
+    """Whether the planned step may be vetoed; None: as the env says (the taxi)."""
+    step_wait_ms: Mapped[int] = mapped_column(Integer)
+    interaction_limit: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    episodes_per_run: Mapped[int] = mapped_column(Integer)
+    runs: Mapped[int] = mapped_column(Integer)
+    familiarization: Mapped[bool] = mapped_column(Boolean, default=True)
+    resettable: Mapped[bool] = mapped_column(Boolean, default=False)
+    stoppable: Mapped[bool] = mapped_column(Boolean, default=False)
+    countdown_s: Mapped[float] = mapped_column(default=5.0)
+
+    study: Mapped[Study] = relationship(back_populates="conditions")
+
+
+class Participant(Base):
+    """One participant of one study: anonymous code, language, condition order, progress."""
+
+    __tablename__ = "participant"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("study.id", ondelete="CASCADE"), index=True)
+    token: Mapped[str] = mapped_column(String(64), unique=True)
+    """The secret that identifies the participant's browser (``secrets.token_urlsafe(32)``)."""
+    code: Mapped[str] = mapped_column(String(16), unique=True)
+    """The anonymous ID code shown to the participant, who copies it into the forms."""
+    external_id: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    """An id from a recruiting platform (``?pid=``), if any."""
+    language: Mapped[str] = mapped_column(String(8), default="en")
+    condition_order: Mapped[list[Any]] = mapped_column()
+    """Condition positions in the order this participant trains them."""
+    progress: Mapped[int] = mapped_column(Integer, default=0)
+    """Index of the participant's current page in their flow (``server.participants.flow``)."""
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    finished_at: Mapped[datetime | None] = mapped_column(nullable=True)
+    frames_sent: Mapped[int] = mapped_column(Integer, default=0)
+    frames_shown: Mapped[int] = mapped_column(Integer, default=0)
+    frames_dropped: Mapped[int] = mapped_column(Integer, default=0)
+
+
+class QuestionnaireResponse(Base):
+    """The answers a participant submitted on one page of their flow."""
+
+    __tablename__ = "questionnaire_response"
+    __table_args__ = (UniqueConstraint("participant_id", "page"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), index=True
+    )
+    page: Mapped[int] = mapped_column(Integer)
+    name: Mapped[str] = mapped_column(String(40))
+    """The questionnaire: ``consent``, ``demographics``, ``impression``, ``final``."""
+    condition_id: Mapped[int | None] = mapped_column(ForeignKey("condition.id"), nullable=True)
+    answers: Mapped[dict[str, Any]] = mapped_column()
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class TrainingRun(Base):
+    """A familiarization or a training run of one participant in one condition."""
+
+    __tablename__ = "training_run"
+    __table_args__ = (UniqueConstraint("participant_id", "condition_id", "kind", "number"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), index=True
+    )
+    condition_id: Mapped[int] = mapped_column(ForeignKey("condition.id"))
+    kind: Mapped[str] = mapped_column(String(16))
+    """``familiarization`` or ``training``."""
+    number: Mapped[int] = mapped_column(Integer)
+    """1..runs for training runs; 1 for the familiarization."""
+    seed: Mapped[int] = mapped_column(Integer)
+    config: Mapped[dict[str, Any]] = mapped_column()
+    """The agent's complete configuration (``resolve_config``), as it was trained."""
+    status: Mapped[str] = mapped_column(String(16), default="running")
+    """``running``, ``completed`` or ``finished_early`` (the participant ended it)."""
+    episodes_done: Mapped[int] = mapped_column(Integer, default=0)
+    started_at: Mapped[datetime] = mapped_column(default=utcnow)
+    ended_at: Mapped[datetime | None] = mapped_column(nullable=True)
+    frames_sent: Mapped[int] = mapped_column(Integer, default=0)
+    frames_shown: Mapped[int] = mapped_column(Integer, default=0)
+    frames_dropped: Mapped[int] = mapped_column(Integer, default=0)
+    clock_offset: Mapped[float | None] = mapped_column(nullable=True)
+    """The last estimate of browser minus server clock, seconds."""
+    rtt_min: Mapped[float | None] = mapped_column(nullable=True)
+    """The smallest clock-sync round trip seen, seconds."""
+    clock_drift_ppm: Mapped[float | None] = mapped_column(nullable=True)
+
+    episodes: Mapped[list[Episode]] = relationship(order_by="Episode.index")
+
+
+class Episode(Base):
+    """One episode of a run as the participant watched it."""
+
+    __tablename__ = "episode"
+    __table_args__ = (UniqueConstraint("run_id", "index"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("training_run.id", ondelete="CASCADE"))
+    index: Mapped[int] = mapped_column(Integer)
+    """Order of the episode in its run, counting every episode started."""
+    number: Mapped[int] = mapped_column(Integer)
+    """Which of the run's episodes this is (1..n); an interrupted episode is played again."""
+    seed: Mapped[int] = mapped_column(Integer)
+    outcome: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    """``terminated``, ``truncated``, ``reset``, ``finished`` (training ended early) or
+    ``interrupted`` (the server stopped); None while it runs."""
+    ret: Mapped[float] = mapped_column(default=0.0)
+    steps: Mapped[int] = mapped_column(Integer, default=0)
+    success: Mapped[bool | None] = mapped_column(Boolean, nullable=True)
+    reset: Mapped[bool] = mapped_column(Boolean, default=False)
+    finished_early: Mapped[bool] = mapped_column(Boolean, default=False)
+    counted: Mapped[bool] = mapped_column(Boolean, default=False)
+    """True when the episode counts as one of the run's n episodes."""
+    feedback: Mapped[int] = mapped_column(Integer, default=0)
+    advice: Mapped[int] = mapped_column(Integer, default=0)
+    vetoes: Mapped[int] = mapped_column(Integer, default=0)
+    refused: Mapped[int] = mapped_column(Integer, default=0)
+    pauses: Mapped[int] = mapped_column(Integer, default=0)
+    """Times the page disconnected during the episode (the steps wait while it is away)."""
+    frames_sent: Mapped[int] = mapped_column(Integer, default=0)
+    frames_shown: Mapped[int] = mapped_column(Integer, default=0)
+    frames_dropped: Mapped[int] = mapped_column(Integer, default=0)
+    t_started: Mapped[float | None] = mapped_column(nullable=True)
+    t_ended: Mapped[float | None] = mapped_column(nullable=True)
+
+
+class Step(Base):
+    """One step: what was shown, planned and executed, and when."""
+
+    __tablename__ = "step"
+    __table_args__ = (UniqueConstraint("episode_id", "index"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    episode_id: Mapped[int] = mapped_column(ForeignKey("episode.id", ondelete="CASCADE"))
+    index: Mapped[int] = mapped_column(Integer)
+    observation: Mapped[list[Any]] = mapped_column()
+    planned: Mapped[int] = mapped_column(Integer)
+    """The action first planned in this state (advice or a veto may have changed it)."""
+    executed: Mapped[int] = mapped_column(Integer)
+    reward: Mapped[float] = mapped_column()
+    terminated: Mapped[bool] = mapped_column(Boolean)
+    truncated: Mapped[bool] = mapped_column(Boolean)
+    weights: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    """The models' weights when the action was planned."""
+    frame_seq: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    t_planned: Mapped[float] = mapped_column()
+    t_due: Mapped[float] = mapped_column()
+    """When the step's frame was due on screen by the deadline schedule."""
+    t_sent: Mapped[float] = mapped_column()
+    t_shown: Mapped[float | None] = mapped_column(nullable=True)
+    """When the browser painted the frame, mapped to the server's clock (None: never shown)."""
+    t_shown_browser: Mapped[float | None] = mapped_column(nullable=True)
+    t_executed: Mapped[float] = mapped_column()
+
+
+class Interaction(Base):
+    """One feedback, advice or veto event, with raw and corrected times and where it went."""
+
+    __tablename__ = "interaction"
+    __table_args__ = (UniqueConstraint("run_id", "client_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("training_run.id", ondelete="CASCADE"))
+    episode_id: Mapped[int] = mapped_column(ForeignKey("episode.id", ondelete="CASCADE"))
+    client_id: Mapped[str] = mapped_column(String(64))
+    """The browser's id of the event (a repeated id is refused as a duplicate)."""
+    kind: Mapped[str] = mapped_column(String(16))
+    value: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    action: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    step: Mapped[int] = mapped_column(Integer)
+    """The step on screen at the key press, which the event refers to."""
+    frame_seq: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    """The frame the browser says was on screen at the key press."""
+    t_browser: Mapped[float] = mapped_column()
+    t_server: Mapped[float] = mapped_column()
+    """The key press on the server's clock (latency-corrected)."""
+    t_received: Mapped[float] = mapped_column()
+    clock_offset: Mapped[float | None] = mapped_column(nullable=True)
+    """The offset (browser minus server, seconds) used to map the time."""
+    accepted: Mapped[bool] = mapped_column(Boolean)
+    reason: Mapped[str | None] = mapped_column(Text, nullable=True)
+    credited: Mapped[list[Any]] = mapped_column(default=list)
+    """[step, weight] pairs the feedback was credited to."""
+    planned_after: Mapped[int | None] = mapped_column(Integer, nullable=True)
+
+
+class Checkpoint(Base):
+    """The agent's complete learning state after an episode or at the end of a run."""
+
+    __tablename__ = "checkpoint"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(
+        ForeignKey("training_run.id", ondelete="CASCADE"), index=True
+    )
+    kind: Mapped[str] = mapped_column(String(8))
+    """``episode`` or ``run``."""
+    episodes_done: Mapped[int] = mapped_column(Integer)
+    episode_index: Mapped[int] = mapped_column(Integer)
+    """Episodes started in the run so far (the next episode's ``index``)."""
+    agent: Mapped[bytes] = mapped_column(LargeBinary)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class AdminAccount(Base):
+    """A researcher who may use the dashboard; the password is kept as an argon2 hash."""
+
+    __tablename__ = "admin_account"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    username: Mapped[str] = mapped_column(String(64), unique=True)
+    password_hash: Mapped[str] = mapped_column(String(200))
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class AdminSession(Base):
+    """A logged-in dashboard session: the SHA-256 of its cookie, its CSRF token, its expiry."""
+
+    __tablename__ = "admin_session"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    admin_id: Mapped[int] = mapped_column(
+        ForeignKey("admin_account.id", ondelete="CASCADE"), index=True
+    )
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    csrf_token: Mapped[str] = mapped_column(String(64))
+    expires_at: Mapped[float] = mapped_column()
+    """Seconds on the server's clock after which the cookie is refused."""
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+
+
+class Evaluation(Base):
+    """The learned model of one training run played without interaction for N episodes."""
+
+    __tablename__ = "evaluation"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(
+        ForeignKey("training_run.id", ondelete="CASCADE"), index=True
+    )
+    model: Mapped[str] = mapped_column(String(16), default="q")
+    """``q`` (the reward model alone, as in thesis 5.3.3) or ``fused`` (the training policy)."""
+    episodes: Mapped[int] = mapped_column(Integer)
+    """Episodes to play."""
+    status: Mapped[str] = mapped_column(String(16), default="pending")
+    """``pending``, ``running``, ``done`` or ``failed``."""
+    returns: Mapped[list[Any]] = mapped_column(default=list)
+    """Episodic returns played so far, in order."""
+    successes: Mapped[list[Any]] = mapped_column(default=list)
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    finished_at: Mapped[datetime | None] = mapped_column(nullable=True)

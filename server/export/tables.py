@@ -1,0 +1,153 @@
+"""A study's tables as tidy rows, written as CSV and JSON files or one zip."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import zipfile
+from collections.abc import Callable
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Select, select
+from sqlalchemy.orm import Session
+
+from server.db.models import (
+    Condition,
+    Episode,
+    Evaluation,
+    Interaction,
+    Participant,
+    QuestionnaireResponse,
+    Step,
+    Study,
+    TrainingRun,
+)
+
+Row = dict[str, Any]
+SECRET = {"token"}
+"""Columns never exported: the participant's token opens their session."""
+
+
+def columns(model: Any) -> list[Any]:
+    """The model's columns, secrets left out."""
+    return [c for c in model.__table__.columns if c.name not in SECRET]
+
+
+def rows(session: Session, model: Any, query: Callable[[Select[Any]], Select[Any]]) -> list[Row]:
+    """Every row of ``model`` that ``query`` keeps, as plain values, ordered by id."""
+    cols = columns(model)
+    statement = query(select(*cols)).order_by(model.__table__.c.id)
+    return [dict(zip([c.name for c in cols], r, strict=True)) for r in session.execute(statement)]
+
+
+def answer_rows(responses: list[Row]) -> list[Row]:
+    """One row per answered question (the tidy form of the questionnaire responses)."""
+    tidy = []
+    for r in responses:
+        for question, answer in r["answers"].items():
+            tidy.append(
+                {
+                    "response_id": r["id"],
+                    "participant_id": r["participant_id"],
+                    "questionnaire": r["name"],
+                    "page": r["page"],
+                    "condition_id": r["condition_id"],
+                    "question": question,
+                    "answer": answer,
+                }
+            )
+    return tidy
+
+
+def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
+    """Every table of the study's data, filtered to the study, as lists of rows."""
+    participants = select(Participant.id).where(Participant.study_id == study.id)
+    runs = select(TrainingRun.id).where(TrainingRun.participant_id.in_(participants))
+    episodes = select(Episode.id).where(Episode.run_id.in_(runs))
+    responses = rows(
+        session,
+        QuestionnaireResponse,
+        lambda q: q.where(QuestionnaireResponse.participant_id.in_(participants)),
+    )
+    return {
+        "studies": rows(session, Study, lambda q: q.where(Study.id == study.id)),
+        "conditions": rows(session, Condition, lambda q: q.where(Condition.study_id == study.id)),
+        "participants": rows(
+            session, Participant, lambda q: q.where(Participant.study_id == study.id)
+        ),
+        "questionnaire_responses": responses,
+        "questionnaire_answers": answer_rows(responses),
+        "runs": rows(session, TrainingRun, lambda q: q.where(TrainingRun.id.in_(runs))),
+        "episodes": rows(session, Episode, lambda q: q.where(Episode.run_id.in_(runs))),
+        "steps": rows(session, Step, lambda q: q.where(Step.episode_id.in_(episodes))),
+        "interactions": rows(session, Interaction, lambda q: q.where(Interaction.run_id.in_(runs))),
+        "evaluations": rows(session, Evaluation, lambda q: q.where(Evaluation.run_id.in_(runs))),
+    }
+
+
+def plain(value: Any) -> Any:
+    """A value as JSON can hold it: datetimes in ISO 8601."""
+    return value.isoformat() if isinstance(value, datetime) else value
+
+
+def cell(value: Any) -> Any:
+    """A CSV cell: lists and dicts as JSON, None empty."""
+    if isinstance(value, (list, dict)):
+        return json.dumps(value)
+    if value is None:
+        return ""
+    return plain(value)
+
+
+def to_csv(table: list[Row]) -> str:
+    """The rows as CSV with a header (an empty table is an empty file)."""
+    if not table:
+        return ""
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(table[0]), lineterminator="\n")
+    writer.writeheader()
+    writer.writerows({k: cell(v) for k, v in r.items()} for r in table)
+    return buffer.getvalue()
+
+
+def to_json(table: list[Row]) -> str:
+    """The rows as a JSON array of objects."""
+    return json.dumps([{k: plain(v) for k, v in r.items()} for r in table], indent=1)
+
+
+def export_files(tables: dict[str, list[Row]]) -> dict[str, str]:
+    """File name → text: ``<table>.csv`` and ``<table>.json`` for every table."""
+    files = {}
+    for name, table in tables.items():
+        files[f"{name}.csv"] = to_csv(table)
+        files[f"{name}.json"] = to_json(table)
+    return files
+
+
+def export_zip(slug: str, tables: dict[str, list[Row]]) -> bytes:
+    """Every file in one zip, under a folder named after the study."""
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        for name, content in export_files(tables).items():
+            archive.writestr(f"{slug}/{name}", content)
+    return buffer.getvalue()
+
+
+def write_export(out: Path, tables: dict[str, list[Row]]) -> list[Path]:
+    """Write every file into ``out`` (created if needed); returns the paths."""
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, content in export_files(tables).items():
+        path = out / name
+        path.write_text(content, encoding="utf-8")
+        written.append(path)
+    return written
+
+
+def tables_for_slug(session: Session, slug: str) -> dict[str, list[Row]] | None:
+    """``study_tables`` of the study with link ``slug``; None if there is none."""
+    study = session.scalar(select(Study).where(Study.slug == slug))
+    return None if study is None else study_tables(session, study)

@@ -1,0 +1,294 @@
+"""What a live session reads and writes: who connects, which run is next, episodes, events.
+
+Every function takes a SQLAlchemy session and runs on the database thread
+(``Database.run``). The run that comes next follows from the rows alone, so a new server
+process picks up exactly where the last one stopped: an unfinished run resumes from its last
+checkpoint, and the episode it was in is marked ``interrupted`` and played again.
+"""
+
+from __future__ import annotations
+
+import secrets
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import select, update
+from sqlalchemy.orm import Session
+
+from agents.registry import resolve_config
+from envs import study_info
+from server.db.models import (
+    Checkpoint,
+    Condition,
+    Episode,
+    Interaction,
+    Participant,
+    Study,
+    TrainingRun,
+    utcnow,
+)
+from server.participants.service import advance, current_page, participant_by_token
+from server.studies.service import condition_kinds
+
+FAMILIARIZATION_MAX_STEPS = 100_000
+"""The familiarization ends at the goal or when the participant has understood, not at the
+env's usual step limit (where the env lets its limit be raised)."""
+
+
+class LiveRefusal(Exception):
+    """A page that cannot train now; ``code`` and the message go back to it."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+        self.message = message
+
+
+@dataclass(frozen=True)
+class LiveCondition:
+    """The condition a session trains, as plain values."""
+
+    id: int
+    position: int
+    name: str
+    env: str
+    algorithm: str
+    hyperparameters: dict[str, Any]
+    kinds: tuple[str, ...]
+    veto: bool
+    step_wait: float
+    """Seconds between two executed actions."""
+    interaction_limit: int | None
+    episodes: int
+    runs: int
+    familiarization: bool
+    resettable: bool
+    stoppable: bool
+    countdown: float
+
+
+@dataclass(frozen=True)
+class LiveParticipant:
+    """A participant on their training page."""
+
+    id: int
+    code: str
+    page: int
+    condition: LiveCondition
+
+
+@dataclass(frozen=True)
+class RunPlan:
+    """The run a session plays next, from its start or from a checkpoint."""
+
+    run_id: int
+    kind: str
+    """``familiarization`` or ``training``."""
+    number: int
+    seed: int
+    episodes: int
+    episodes_done: int
+    episode_index: int
+    checkpoint: bytes | None
+
+
+def _live_condition(condition: Condition) -> LiveCondition:
+    veto = study_info(condition.env).veto if condition.veto is None else condition.veto
+    return LiveCondition(
+        id=condition.id,
+        position=condition.position,
+        name=condition.name,
+        env=condition.env,
+        algorithm=condition.algorithm,
+        hyperparameters=dict(condition.hyperparameters),
+        kinds=condition_kinds(condition),
+        veto=bool(veto),
+        step_wait=condition.step_wait_ms / 1000.0,
+        interaction_limit=condition.interaction_limit,
+        episodes=condition.episodes_per_run,
+        runs=condition.runs,
+        familiarization=condition.familiarization,
+        resettable=condition.resettable,
+        stoppable=condition.stoppable,
+        countdown=condition.countdown_s,
+    )
+
+
+def find_live_participant(session: Session, token: str) -> LiveParticipant:
+    """The participant with ``token`` on a training page; LiveRefusal otherwise."""
+    participant = participant_by_token(session, token)
+    if participant is None:
+        raise LiveRefusal("unknown_token", "no participant has this token")
+    page = current_page(participant)
+    if page.kind != "training" or page.condition is None:
+        raise LiveRefusal(
+            "not_training", f"the participant is on the {page.kind} page, not in a training"
+        )
+    study = session.get(Study, participant.study_id)
+    position = participant.condition_order[page.condition]
+    condition = next(c for c in study.conditions if c.position == position)
+    return LiveParticipant(
+        participant.id, participant.code, participant.progress, _live_condition(condition)
+    )
+
+
+def _new_run(
+    session: Session, participant_id: int, condition: LiveCondition, kind: str, number: int
+) -> RunPlan:
+    run = TrainingRun(
+        participant_id=participant_id,
+        condition_id=condition.id,
+        kind=kind,
+        number=number,
+        seed=secrets.randbelow(2**31),
+        config=resolve_config(condition.algorithm, condition.env, condition.hyperparameters),
+    )
+    session.add(run)
+    session.flush()
+    episodes = 1 if kind == "familiarization" else condition.episodes
+    return RunPlan(run.id, kind, number, run.seed, episodes, 0, 0, None)
+
+
+def _resume_run(session: Session, run: TrainingRun, condition: LiveCondition) -> RunPlan:
+    session.execute(
+        update(Episode)
+        .where(Episode.run_id == run.id, Episode.outcome.is_(None))
+        .values(outcome="interrupted", t_ended=Episode.t_started)
+    )
+    started = session.scalar(
+        select(Episode.index).where(Episode.run_id == run.id).order_by(Episode.index.desc())
+    )
+    next_index = 0 if started is None else started + 1
+    if run.kind == "familiarization":
+        # Nothing learned in the familiarization is kept: it starts over with a fresh agent.
+        return RunPlan(run.id, run.kind, run.number, run.seed, 1, 0, next_index, None)
+    checkpoint = session.scalar(
+        select(Checkpoint).where(Checkpoint.run_id == run.id).order_by(Checkpoint.id.desc())
+    )
+    if checkpoint is None:
+        return RunPlan(
+            run.id, run.kind, run.number, run.seed, condition.episodes, 0, next_index, None
+        )
+    return RunPlan(
+        run.id,
+        run.kind,
+        run.number,
+        run.seed,
+        condition.episodes,
+        checkpoint.episodes_done,
+        next_index,
+        checkpoint.agent,
+    )
+
+
+def next_run(session: Session, participant_id: int, condition: LiveCondition) -> RunPlan | None:
+    """The run to play now: the unfinished one, the familiarization, the next training run, or
+    None when every run of the condition is done."""
+    runs = list(
+        session.scalars(
+            select(TrainingRun)
+            .where(
+                TrainingRun.participant_id == participant_id,
+                TrainingRun.condition_id == condition.id,
+            )
+            .order_by(TrainingRun.id)
+        )
+    )
+    running = [r for r in runs if r.status == "running"]
+    if running:
+        return _resume_run(session, running[-1], condition)
+    if condition.familiarization and not any(r.kind == "familiarization" for r in runs):
+        return _new_run(session, participant_id, condition, "familiarization", 1)
+    done = sum(1 for r in runs if r.kind == "training")
+    if done < condition.runs:
+        return _new_run(session, participant_id, condition, "training", done + 1)
+    return None
+
+
+def start_episode(
+    session: Session, run_id: int, index: int, number: int, seed: int, t: float
+) -> int:
+    """A new episode row; returns its id."""
+    episode = Episode(run_id=run_id, index=index, number=number, seed=seed, t_started=t)
+    session.add(episode)
+    session.flush()
+    return episode.id
+
+
+def end_episode(session: Session, episode_id: int, values: dict[str, Any]) -> None:
+    """Record how an episode ended."""
+    session.execute(update(Episode).where(Episode.id == episode_id).values(**values))
+
+
+def save_checkpoint(
+    session: Session, run_id: int, kind: str, episodes_done: int, episode_index: int, agent: bytes
+) -> None:
+    """Store the agent's learning state and the run's progress with it."""
+    session.add(
+        Checkpoint(
+            run_id=run_id,
+            kind=kind,
+            episodes_done=episodes_done,
+            episode_index=episode_index,
+            agent=agent,
+        )
+    )
+    session.execute(
+        update(TrainingRun).where(TrainingRun.id == run_id).values(episodes_done=episodes_done)
+    )
+
+
+def end_run(session: Session, run_id: int, status: str, values: dict[str, Any]) -> None:
+    """Close a run: ``completed`` or ``finished_early``."""
+    session.execute(
+        update(TrainingRun)
+        .where(TrainingRun.id == run_id)
+        .values(status=status, ended_at=utcnow(), **values)
+    )
+
+
+def record_clock(session: Session, run_id: int, values: dict[str, Any]) -> None:
+    """The latest clock-sync figures of a run's connection."""
+    session.execute(update(TrainingRun).where(TrainingRun.id == run_id).values(**values))
+
+
+def add_interaction(session: Session, row: dict[str, Any]) -> bool:
+    """Store one event; False (and nothing stored) if its id was seen in the run before."""
+    seen = session.scalar(
+        select(Interaction.id).where(
+            Interaction.run_id == row["run_id"], Interaction.client_id == row["client_id"]
+        )
+    )
+    if seen is not None:
+        return False
+    session.add(Interaction(**row))
+    return True
+
+
+def run_event_ids(session: Session, run_id: int) -> list[str]:
+    """The browser ids of every event stored for a run (to refuse replays after a restart)."""
+    return list(session.scalars(select(Interaction.client_id).where(Interaction.run_id == run_id)))
+
+
+def add_frames(
+    session: Session, participant_id: int, run_id: int, sent: int, shown: int, dropped: int
+) -> None:
+    """Add an episode's frame counts to its run and participant."""
+    for model, key in ((TrainingRun, run_id), (Participant, participant_id)):
+        session.execute(
+            update(model)
+            .where(model.id == key)
+            .values(
+                frames_sent=model.frames_sent + sent,
+                frames_shown=model.frames_shown + shown,
+                frames_dropped=model.frames_dropped + dropped,
+            )
+        )
+
+
+def finish_training(session: Session, participant_id: int, page: int) -> int:
+    """Every run is done: move the participant past the training page; returns their page."""
+    participant = session.get(Participant, participant_id)
+    if participant.progress == page:
+        advance(participant)
+    return participant.progress

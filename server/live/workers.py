@@ -1,0 +1,218 @@
+"""Worker processes that host the live sessions' envs and agents, one pool per server.
+
+Python's GIL would serialise stepping, learning and PNG encoding of all sessions on one core,
+so they run in a few processes (one per core by default), each hosting many sessions. A session
+stays on its worker for its lifetime (its agent lives there) and is placed on the worker with
+the fewest sessions. The event loop talks to each worker over a socket pair with
+length-prefixed pickles: a request is written at once, without awaiting, so requests reach a
+worker in exactly the order the session issued them (an interaction that arrived before a
+deadline is applied before that step executes); the answer resolves a future.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import gc
+import itertools
+import multiprocessing
+import pickle
+import signal
+import socket
+import struct
+from collections.abc import Iterator
+from typing import Any
+
+_HEADER = struct.Struct(">I")
+_OPS = {"start", "interact", "advance", "reshow", "abort", "save"}
+"""The ``AgentHost`` methods a request may call (besides ``open`` and ``close``)."""
+
+
+class WorkerError(RuntimeError):
+    """A request failed in its worker, or the worker is gone."""
+
+
+# -- inside the worker process -------------------------------------------------------------------
+
+
+def _recv(sock: socket.socket) -> Any:
+    header = _recv_exactly(sock, _HEADER.size)
+    if header is None:
+        return None
+    (n,) = _HEADER.unpack(header)
+    body = _recv_exactly(sock, n)
+    return None if body is None else pickle.loads(body)
+
+
+def _recv_exactly(sock: socket.socket, n: int) -> bytes | None:
+    chunks, left = [], n
+    while left:
+        chunk = sock.recv(min(left, 1 << 20))
+        if not chunk:
+            return None
+        chunks.append(chunk)
+        left -= len(chunk)
+    return b"".join(chunks)
+
+
+def _send(sock: socket.socket, message: Any) -> None:
+    data = pickle.dumps(message, protocol=pickle.HIGHEST_PROTOCOL)
+    sock.sendall(_HEADER.pack(len(data)) + data)
+
+
+def worker_main(sock: socket.socket) -> None:
+    """Serve requests until the server closes the socket."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C stops the server, which stops us.
+    from server.live.agent_host import AgentHost  # the heavy imports happen here, once
+
+    gc.collect()
+    gc.freeze()  # as in the server process: no full collection walks the imported modules
+    hosts: dict[str, AgentHost] = {}
+    _send(sock, (0, True, "ready"))
+    while (message := _recv(sock)) is not None:
+        request_id, op, key, kwargs = message
+        try:
+            if op == "open":
+                hosts[key] = AgentHost(kwargs["spec"])
+                result = None
+            elif op == "close":
+                result = hosts.pop(key, None) is not None
+            elif op in _OPS:
+                result = getattr(hosts[key], op)(**kwargs)
+            else:
+                raise ValueError(f"unknown operation {op!r}")
+            reply = (request_id, True, result)
+        except Exception as err:  # the session that asked gets the error, the worker goes on
+            reply = (request_id, False, f"{type(err).__name__}: {err}")
+        _send(sock, reply)
+    sock.close()
+
+
+# -- on the event loop ---------------------------------------------------------------------------
+
+
+class Worker:
+    """One worker process and the futures of its outstanding requests."""
+
+    def __init__(self, index: int) -> None:
+        self.index = index
+        self.sessions: set[str] = set()
+        self.alive = False
+        self._ids: Iterator[int] = itertools.count(1)
+        self._pending: dict[int, asyncio.Future[Any]] = {}
+        self._ready: asyncio.Future[Any] | None = None
+
+    async def start(self, context: multiprocessing.context.BaseContext) -> None:
+        """Spawn the process and wait until it has imported everything."""
+        ours, theirs = socket.socketpair()
+        self.process = context.Process(  # type: ignore[attr-defined]
+            target=worker_main, args=(theirs,), name=f"coachable-worker-{self.index}", daemon=True
+        )
+        self.process.start()
+        theirs.close()
+        self._reader, self._writer = await asyncio.open_connection(sock=ours)
+        self._ready = asyncio.get_running_loop().create_future()
+        self._pending[0] = self._ready
+        self._reading = asyncio.create_task(self._read(), name=f"worker-{self.index}-reader")
+        await self._ready
+        self.alive = True
+
+    @property
+    def pid(self) -> int | None:
+        """The worker's process id."""
+        return self.process.pid
+
+    def call(self, op: str, key: str, **kwargs: Any) -> asyncio.Future[Any]:
+        """Send a request now; the future resolves with its result (or WorkerError)."""
+        future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
+        if not self.alive:
+            future.set_exception(WorkerError(f"worker {self.index} is not running"))
+            return future
+        request_id = next(self._ids)
+        self._pending[request_id] = future
+        data = pickle.dumps((request_id, op, key, kwargs), protocol=pickle.HIGHEST_PROTOCOL)
+        self._writer.write(_HEADER.pack(len(data)) + data)
+        return future
+
+    async def _read(self) -> None:
+        try:
+            while True:
+                (n,) = _HEADER.unpack(await self._reader.readexactly(_HEADER.size))
+                request_id, ok, result = pickle.loads(await self._reader.readexactly(n))
+                future = self._pending.pop(request_id, None)
+                if future is None or future.done():
+                    continue
+                if ok:
+                    future.set_result(result)
+                else:
+                    future.set_exception(WorkerError(result))
+        except (asyncio.IncompleteReadError, ConnectionError):
+            pass
+        finally:
+            self.alive = False
+            for future in self._pending.values():
+                if not future.done():
+                    future.set_exception(WorkerError(f"worker {self.index} stopped"))
+            self._pending.clear()
+
+    async def close(self) -> None:
+        """Close the socket (the worker then exits) and reap the process."""
+        self.alive = False
+        self._writer.close()
+        await asyncio.to_thread(self.process.join, 5.0)
+        if self.process.is_alive():
+            self.process.terminate()
+            await asyncio.to_thread(self.process.join, 5.0)
+        self._reading.cancel()
+
+
+class WorkerPool:
+    """A fixed number of worker processes; each session is placed on the least busy one."""
+
+    def __init__(self, size: int) -> None:
+        if size < 1:
+            raise ValueError(f"a worker pool needs at least one worker, got {size}")
+        self.size = size
+        self.workers: list[Worker] = []
+        self._context = multiprocessing.get_context("spawn")
+        self._placement: dict[str, Worker] = {}
+
+    async def start(self) -> None:
+        """Start every worker (they import in parallel)."""
+        self.workers = [Worker(i) for i in range(self.size)]
+        await asyncio.gather(*(w.start(self._context) for w in self.workers))
+
+    async def _replace_dead(self) -> None:
+        for i, worker in enumerate(self.workers):
+            if not worker.alive:
+                fresh = Worker(worker.index)
+                await fresh.start(self._context)
+                self.workers[i] = fresh
+
+    async def assign(self, key: str) -> Worker:
+        """The worker that hosts session ``key`` from now on."""
+        if key in self._placement and self._placement[key].alive:
+            return self._placement[key]
+        if not all(w.alive for w in self.workers):
+            await self._replace_dead()
+        worker = min((w for w in self.workers if w.alive), key=lambda w: len(w.sessions))
+        worker.sessions.add(key)
+        self._placement[key] = worker
+        return worker
+
+    def release(self, key: str) -> None:
+        """Session ``key`` is over; its worker forgets it."""
+        worker = self._placement.pop(key, None)
+        if worker is not None:
+            worker.sessions.discard(key)
+            if worker.alive:
+                # Nobody waits for the answer; a failure only means the worker is gone.
+                worker.call("close", key).add_done_callback(lambda f: f.exception())
+
+    @property
+    def pids(self) -> list[int]:
+        """The worker processes' ids (for the benchmark's CPU and memory figures)."""
+        return [w.pid for w in self.workers if w.pid is not None]
+
+    async def close(self) -> None:
+        """Stop every worker."""
+        await asyncio.gather(*(w.close() for w in self.workers), return_exceptions=True)

@@ -1,0 +1,1 @@
+"""Participants: their anonymous codes, condition orders, progress through the study, answers."""

@@ -1,0 +1,35 @@
+"""The pages a participant goes through, in order; the server owns the index into them.
+
+Consent, demographics, then for each condition in the participant's order its instructions,
+the live training (familiarization and runs) and the impression question, then the final
+questions (when there is more than one condition to compare) and the end. A reload shows the
+page at ``Participant.progress``, so a participant can neither skip nor repeat a page.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+QUESTIONNAIRES = ("consent", "demographics", "impression", "final")
+"""Pages whose answers are stored as a questionnaire response."""
+
+
+@dataclass(frozen=True)
+class Page:
+    """One page of the flow; ``condition`` indexes the participant's condition order."""
+
+    kind: str
+    """``consent``, ``demographics``, ``instructions``, ``training``, ``impression``, ``final``
+    or ``done``."""
+    condition: int | None = None
+
+
+def study_flow(n_conditions: int) -> list[Page]:
+    """Every page of a study with ``n_conditions`` conditions, in order."""
+    pages = [Page("consent"), Page("demographics")]
+    for i in range(n_conditions):
+        pages += [Page("instructions", i), Page("training", i), Page("impression", i)]
+    if n_conditions > 1:
+        pages.append(Page("final"))
+    pages.append(Page("done"))
+    return pages

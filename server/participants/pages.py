@@ -1,0 +1,404 @@
+"""The participant's pages as HTML: the study link, the language choice, every page of the flow.
+
+The server renders the page at the participant's progress (``Participant.progress``), so a
+reload or a return through the same link always lands on the same page. The browser holds the
+participant's token in a cookie scoped to the study link; forms post back to the server, which
+checks the answers against the page's questionnaire and moves the participant on once: a second
+submission of the same page only finds the participant already further and is sent there.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from urllib.parse import parse_qs
+
+from fastapi import APIRouter, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from jinja2 import Environment, FileSystemLoader, select_autoescape
+from sqlalchemy.orm import Session
+
+from envs import study_info
+from server.db.models import Condition, Participant, Study
+from server.deps import DbDep
+from server.forms.schema import Form, load_template, localize, templates, validate_answers
+from server.i18n import default_catalog, negotiate
+from server.participants.flow import Page
+from server.participants.service import (
+    PageError,
+    create_participant,
+    current_page,
+    participant_by_token,
+    participant_pages,
+    submit_page,
+)
+from server.studies.service import condition_kinds, get_study
+
+TEMPLATES = Path(__file__).resolve().parents[2] / "web" / "templates"
+CODE_SEEN = "seen"
+"""Value of the cookie that records that the ID code page was confirmed."""
+
+router = APIRouter(include_in_schema=False)
+_jinja = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(default=True))
+
+
+def token_cookie(slug: str) -> str:
+    """The cookie holding a participant's token for study ``slug``."""
+    return f"coachable-{slug}"
+
+
+def code_cookie(slug: str) -> str:
+    """The cookie recording that the ID code was shown and confirmed."""
+    return f"coachable-{slug}-code"
+
+
+def paragraphs(message: str) -> list[str]:
+    """A catalog message split at its blank lines."""
+    return [p.strip() for p in message.split("\n\n") if p.strip()]
+
+
+@dataclass
+class View:
+    """What every template needs: the language, the message function, the study."""
+
+    lang: str
+    slug: str
+    study_name: str
+
+    def t(self, key: str, **kwargs: Any) -> str:
+        """The message ``key`` in the page's language."""
+        return default_catalog().t(self.lang, key, **kwargs)
+
+    def render(self, template: str, status: int = 200, **context: Any) -> HTMLResponse:
+        """The template filled in with the view and ``context``."""
+        html = _jinja.get_template(template).render(
+            view=self, t=self.t, paragraphs=paragraphs, **context
+        )
+        return HTMLResponse(html, status_code=status, headers={"Cache-Control": "no-store"})
+
+
+# -- what each page shows --------------------------------------------------------------------
+
+
+def demographics_form(study: Study) -> Form:
+    """The demographics questionnaire: ``demographics_<slug>`` if shipped, else the thesis's."""
+    own = f"demographics_{study.slug.replace('-', '_')}"
+    return load_template(own if own in templates() else "demographics")
+
+
+def final_form(conditions: list[Condition]) -> Form:
+    """The final questions for these conditions, without the ones the study gives no basis for.
+
+    The env's own form where there is one (its texts name the car, the lander or the taxi);
+    the comparison of kinds only when both feedback and advice were given; a speed question per
+    kind only when that kind was given at more than one pace.
+    """
+    envs = {c.env for c in conditions}
+    name = f"final_{next(iter(envs))}" if len(envs) == 1 else "final_mountain_car"
+    form = load_template(name if name in templates() else "final_mountain_car")
+    kinds = {c.interaction for c in conditions}
+    both = "both" in kinds or {"feedback", "advice"} <= kinds
+
+    def paces(kind: str) -> int:
+        return len({c.step_wait_ms for c in conditions if c.interaction in (kind, "both")})
+
+    keep = []
+    for question in form.questions:
+        if question.id in ("easier", "better_results") and not both:
+            continue
+        if question.id.startswith("speed_") and paces(question.id.removeprefix("speed_")) < 2:
+            continue
+        keep.append(question)
+    return form.model_copy(update={"questions": keep})
+
+
+def page_form(study: Study, participant: Participant, page: Page) -> Form | None:
+    """The questionnaire of a form page, None for pages without questions."""
+    if page.kind == "demographics":
+        return demographics_form(study)
+    if page.kind == "impression":
+        return load_template("impression")
+    if page.kind == "final":
+        return final_form(ordered_conditions(study, participant))
+    return None
+
+
+def ordered_conditions(study: Study, participant: Participant) -> list[Condition]:
+    """The study's conditions in the participant's order."""
+    by_position = {c.position: c for c in study.conditions}
+    return [by_position[p] for p in participant.condition_order]
+
+
+def instruction_texts(view: View, conditions: list[Condition], index: int) -> dict[str, Any]:
+    """The instructions of the participant's ``index``-th condition, as the forms word them."""
+    condition = conditions[index]
+    env = condition.env
+    kinds = ["feedback", "advice"] if condition.interaction == "both" else [condition.interaction]
+    body = paragraphs(view.t(f"instructions.{env}.task"))
+    for kind in kinds:
+        body += paragraphs(view.t(f"instructions.{env}.{kind}"))
+    veto = "veto" in condition_kinds(condition)
+    if veto:
+        body.append(view.t("instructions.veto"))
+    if condition.interaction_limit is not None:
+        for kind in kinds:
+            body.append(view.t(f"instructions.limit.{kind}", limit=condition.interaction_limit))
+        if veto:
+            body.append(view.t("instructions.limit.veto_counts"))
+    if condition.familiarization:
+        body.append(view.t(f"instructions.{env}.familiarization"))
+    body += paragraphs(view.t(f"instructions.{env}.training", episodes=condition.episodes_per_run))
+    if condition.resettable:
+        body.append(view.t(f"instructions.{env}.reset"))
+    if condition.stoppable:
+        body.append(view.t(f"instructions.{env}.finish"))
+    body.append(
+        view.t("instructions.runs", runs=condition.runs)
+        if condition.runs > 1
+        else view.t("instructions.runs_one")
+    )
+    faster = any(
+        c.env == env
+        and c.interaction == condition.interaction
+        and c.step_wait_ms > condition.step_wait_ms
+        for c in conditions[:index]
+    )
+    if faster:
+        body.insert(0, view.t(f"instructions.{env}.faster"))
+    return {
+        "headings": [view.t(f"instructions.heading.{kind}") for kind in kinds],
+        "env_title": study_info(env).title.get(view.lang, study_info(env).title["en"]),
+        "body": body,
+        "part": view.t("instructions.part", i=index + 1, n=len(conditions)),
+    }
+
+
+def training_bundle(lang: str) -> dict[str, str]:
+    """The messages the training page's script formats itself."""
+    catalog = default_catalog()
+    messages: dict[str, str] = {}
+    for prefix in ("training.", "familiarization.", "errors.", "keys.", "buttons."):
+        messages.update(catalog.bundle(lang, prefix))
+    return messages
+
+
+# -- loading -----------------------------------------------------------------------------------
+
+
+@dataclass
+class Visit:
+    """A request to a study link: the study and, when the browser has joined, the participant."""
+
+    study: Study | None
+    participant: Participant | None
+    lang: str
+
+
+def _visit(session: Session, slug: str, token: str | None, accept: str | None) -> Visit:
+    study = get_study(session, slug)
+    if study is None:
+        return Visit(None, None, default_catalog().negotiate(accept))
+    participant = participant_by_token(session, token) if token else None
+    if participant is not None and participant.study_id != study.id:
+        participant = None
+    if participant is not None:
+        lang = participant.language
+    else:
+        available = [code for code in default_catalog().languages() if code in study.languages]
+        lang = negotiate(accept, available or study.languages)
+    session.expunge_all()
+    return Visit(study, participant, lang)
+
+
+async def _load(request: Request, db: DbDep, slug: str) -> Visit:
+    token = request.cookies.get(token_cookie(slug))
+    return await db.run(_visit, slug, token, request.headers.get("accept-language"))
+
+
+def _redirect(slug: str) -> RedirectResponse:
+    return RedirectResponse(f"/s/{slug}", status_code=303)
+
+
+def _not_found(visit: Visit, slug: str) -> HTMLResponse:
+    view = View(visit.lang, slug, "")
+    code = "study_closed" if visit.study is not None else "unknown_study"
+    return view.render("error.html", status=404, message=view.t(f"errors.{code}"))
+
+
+# -- routes ------------------------------------------------------------------------------------
+
+
+@router.get("/s/{slug}", response_class=HTMLResponse)
+async def study_link(slug: str, request: Request, db: DbDep) -> Response:
+    """The study link: the language choice before joining, afterwards the current page."""
+    visit = await _load(request, db, slug)
+    study, participant = visit.study, visit.participant
+    if study is None or (participant is None and not study.is_open):
+        return _not_found(visit, slug)
+    if participant is None:
+        return language_page(visit, slug, request.query_params.get("pid"))
+    code_seen = request.cookies.get(code_cookie(slug)) == CODE_SEEN
+    return render_page(View(visit.lang, slug, study.name), study, participant, code_seen)
+
+
+def language_page(visit: Visit, slug: str, pid: str | None, error: str | None = None) -> Response:
+    """The first page: one button per language of the study, each labelled in its language."""
+    assert visit.study is not None
+    catalog = default_catalog()
+    choices = [
+        {
+            "code": code,
+            "name": catalog.t(code, "meta.name"),
+            "label": catalog.t(code, "language.choose"),
+        }
+        for code in visit.study.languages
+    ]
+    view = View(visit.lang, slug, visit.study.name)
+    return view.render("language.html", choices=choices, pid=pid or "", error=error)
+
+
+def render_page(
+    view: View,
+    study: Study,
+    participant: Participant,
+    code_seen: bool,
+    answers: dict[str, Any] | None = None,
+    errors: dict[str, str] | None = None,
+) -> HTMLResponse:
+    """The participant's current page, with the answers and errors of a refused submission."""
+    page = current_page(participant)
+    pages = participant_pages(participant)
+    common = {
+        "index": participant.progress,
+        "progress": view.t("app.progress", i=participant.progress + 1, n=len(pages)),
+        "answers": answers or {},
+        "errors": errors or {},
+        "status": 422 if errors else 200,
+    }
+    status = common.pop("status")
+    if page.kind == "consent":
+        return view.render("consent.html", status, **common)
+    if page.kind == "demographics" and not code_seen:
+        return view.render("code.html", code=participant.code, **common)
+    form = page_form(study, participant, page)
+    if form is not None:
+        return view.render(
+            "form.html", status, form=localize(form, view.lang), kind=page.kind, **common
+        )
+    conditions = ordered_conditions(study, participant)
+    if page.kind == "instructions":
+        texts = instruction_texts(view, conditions, page.condition or 0)
+        return view.render("instructions.html", **texts, **common)
+    if page.kind == "training":
+        condition = conditions[page.condition or 0]
+        info = study_info(condition.env)
+        return view.render(
+            "training.html",
+            token=participant.token,
+            env_title=info.title.get(view.lang, info.title["en"]),
+            messages=json.dumps(training_bundle(view.lang), ensure_ascii=False).replace(
+                "</", "<\\/"
+            ),
+            **common,
+        )
+    return view.render("done.html", code=participant.code, **common)
+
+
+@router.post("/s/{slug}/join")
+async def join(slug: str, request: Request, db: DbDep) -> Response:
+    """Join with the chosen language (and the recruiting platform's ``pid``); once per browser."""
+    visit = await _load(request, db, slug)
+    if visit.participant is not None:
+        return _redirect(slug)
+    if visit.study is None or not visit.study.is_open:
+        return _not_found(visit, slug)
+    fields = parse_qs((await request.body()).decode("utf-8"))
+    language = (fields.get("language") or [""])[0]
+    pid = (fields.get("pid") or [""])[0].strip()[:200] or None
+
+    def create(session: Session) -> str:
+        study = get_study(session, slug)
+        return create_participant(session, study, language, pid).token
+
+    try:
+        token = await db.run(create)
+    except PageError as err:
+        return language_page(visit, slug, pid, View(visit.lang, slug, "").t(f"errors.{err.code}"))
+    response = _redirect(slug)
+    response.set_cookie(
+        token_cookie(slug),
+        token,
+        max_age=60 * 60 * 24 * 90,
+        path=f"/s/{slug}",
+        httponly=True,
+        samesite="lax",
+    )
+    return response
+
+
+@router.post("/s/{slug}/code")
+async def confirm_code(slug: str) -> Response:
+    """The participant has noted their ID code: go on to the demographics."""
+    response = _redirect(slug)
+    response.set_cookie(
+        code_cookie(slug),
+        CODE_SEEN,
+        max_age=60 * 60 * 24 * 90,
+        path=f"/s/{slug}",
+        samesite="lax",
+    )
+    return response
+
+
+def _form_answers(body: bytes, form: Form | None) -> dict[str, Any]:
+    """The posted answers by question id: lists for ``multi`` questions, else one string."""
+    fields = parse_qs(body.decode("utf-8"), keep_blank_values=True)
+    if form is None:
+        return {k: v[0] for k, v in fields.items()}
+    answers: dict[str, Any] = {}
+    for question in form.questions:
+        values = fields.get(question.id, [])
+        answers[question.id] = (
+            values if question.kind == "multi" else (values[0] if values else None)
+        )
+    return answers
+
+
+@router.post("/s/{slug}/pages/{index}")
+async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response:
+    """Submit the current page's form; errors come back on the same page, in the language."""
+    visit = await _load(request, db, slug)
+    study, participant = visit.study, visit.participant
+    if study is None or participant is None or index != participant.progress:
+        return _redirect(slug)
+    view = View(visit.lang, slug, study.name)
+    page = current_page(participant)
+    body = await request.body()
+    form = page_form(study, participant, page)
+    raw = _form_answers(body, form)
+    if page.kind == "consent":
+        if raw.get("consent") != "yes":
+            return render_page(
+                view, study, participant, False, errors={"consent": view.t("consent.must_agree")}
+            )
+        answers: dict[str, Any] = {"consent": True}
+    elif form is not None:
+        answers, errors = validate_answers(form, raw, visit.lang)
+        if errors:
+            return render_page(view, study, participant, True, answers=raw, errors=errors)
+    elif page.kind == "instructions":
+        answers = {}
+    else:
+        return _redirect(slug)
+
+    def store(session: Session) -> None:
+        found = session.get(Participant, participant.id, with_for_update=True)
+        submit_page(session, found, index, answers)
+
+    # A second submission of a page finds the participant further already: show where.
+    with contextlib.suppress(PageError):
+        await db.run(store)
+    return _redirect(slug)

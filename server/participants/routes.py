@@ -1,0 +1,84 @@
+"""HTTP routes of participants: joining a study, the current page, submitting a page."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, HTTPException
+from pydantic import BaseModel, ConfigDict, Field
+from sqlalchemy.orm import Session
+
+from server.db.models import Participant
+from server.deps import CurrentParticipant, DbDep
+from server.participants.service import (
+    PageError,
+    create_participant,
+    describe_participant,
+    submit_page,
+)
+from server.studies.service import get_study
+
+router = APIRouter(prefix="/api", tags=["participants"])
+
+Answer = str | int | float | bool | list[str] | None
+
+
+class Join(BaseModel):
+    """A new participant's choices on the study link."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    language: Annotated[str, Field(min_length=2, max_length=8)] = "en"
+    external_id: Annotated[str, Field(max_length=200)] | None = None
+
+
+class Submission(BaseModel):
+    """The answers of one page."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    answers: Annotated[dict[Annotated[str, Field(max_length=100)], Answer], Field(max_length=200)]
+
+
+def _join(session: Session, slug: str, join: Join) -> dict[str, Any]:
+    study = get_study(session, slug)
+    if study is None:
+        raise PageError("unknown_study", f"no study called {slug!r}")
+    participant = create_participant(session, study, join.language, join.external_id)
+    return {"token": participant.token, **describe_participant(participant)}
+
+
+@router.post("/studies/{slug}/participants", status_code=201)
+async def join(slug: str, body: Join, db: DbDep) -> dict[str, Any]:
+    """Join a study: a token for the browser, the anonymous code and the first page."""
+    try:
+        return await db.run(_join, slug, body)
+    except PageError as err:
+        raise HTTPException(
+            404 if err.code == "unknown_study" else 409, {"code": err.code, "message": str(err)}
+        ) from None
+
+
+@router.get("/participant")
+async def me(participant: CurrentParticipant) -> dict[str, Any]:
+    """The participant's code, condition order and current page."""
+    return describe_participant(participant)
+
+
+def _submit(
+    session: Session, participant_id: int, index: int, answers: dict[str, Any]
+) -> dict[str, Any]:
+    participant = session.get(Participant, participant_id, with_for_update=True)
+    submit_page(session, participant, index, answers)
+    return describe_participant(participant)
+
+
+@router.post("/participant/pages/{index}")
+async def submit(
+    index: int, body: Submission, participant: CurrentParticipant, db: DbDep
+) -> dict[str, Any]:
+    """Submit the current page's answers (once); returns the participant's new state."""
+    try:
+        return await db.run(_submit, participant.id, index, body.answers)
+    except PageError as err:
+        raise HTTPException(409, {"code": err.code, "message": str(err)}) from None

@@ -1,0 +1,173 @@
+"""Participants in the database: joining a study, the condition order, moving through the pages."""
+
+from __future__ import annotations
+
+import random
+import secrets
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from server.db.models import Participant, QuestionnaireResponse, Study, utcnow
+from server.participants.flow import QUESTIONNAIRES, Page, study_flow
+
+CODE_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"
+"""Letters and digits that cannot be mistaken for each other (no I/1, O/0)."""
+CODE_LENGTH = 8
+
+
+class PageError(ValueError):
+    """A page submission that does not fit the participant's progress."""
+
+    def __init__(self, code: str, message: str) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def balanced_latin_square(n: int) -> list[list[int]]:
+    """Condition orders in which each condition precedes each other equally often (Williams).
+
+    The first row is 0, 1, n-1, 2, n-2, ...; row r adds r to it modulo n. For odd n the
+    reversed rows are added, since n rows alone cannot balance the carry-over.
+    """
+    if n < 1:
+        raise ValueError(f"need at least one condition, got {n}")
+    first, low, high = [0], 1, n - 1
+    while len(first) < n:
+        first.append(low)
+        low += 1
+        if len(first) < n:
+            first.append(high)
+            high -= 1
+    rows = [[(c + r) % n for c in first] for r in range(n)]
+    if n % 2:
+        rows += [row[::-1] for row in rows]
+    return rows
+
+
+def assign_order(study: Study, index: int, rng: random.Random) -> list[int]:
+    """The condition order of the study's ``index``-th participant (counted from 0)."""
+    positions = [c.position for c in study.conditions]
+    if study.condition_order == "fixed":
+        return positions
+    if study.condition_order == "latin":
+        square = balanced_latin_square(len(positions))
+        return [positions[i] for i in square[index % len(square)]]
+    order = positions[:]
+    rng.shuffle(order)
+    return order
+
+
+def _new_code(session: Session) -> str:
+    while True:
+        code = "".join(secrets.choice(CODE_ALPHABET) for _ in range(CODE_LENGTH))
+        if session.scalar(select(Participant.id).where(Participant.code == code)) is None:
+            return code
+
+
+def create_participant(
+    session: Session, study: Study, language: str = "en", external_id: str | None = None
+) -> Participant:
+    """A new participant of ``study`` with a secret token, an anonymous code and an order."""
+    if not study.is_open:
+        raise PageError("study_closed", f"the study {study.slug!r} does not take participants")
+    if language not in study.languages:
+        raise PageError("bad_language", f"language {language!r} is not one of {study.languages}")
+    count = session.scalar(
+        select(func.count(Participant.id)).where(Participant.study_id == study.id)
+    )
+    participant = Participant(
+        study_id=study.id,
+        token=secrets.token_urlsafe(32),
+        code=_new_code(session),
+        external_id=external_id,
+        language=language,
+        condition_order=assign_order(study, int(count or 0), random.Random(secrets.randbits(64))),
+        progress=0,
+    )
+    session.add(participant)
+    session.flush()
+    return participant
+
+
+def participant_by_token(session: Session, token: str) -> Participant | None:
+    """The participant whose browser holds ``token``."""
+    return session.scalar(select(Participant).where(Participant.token == token))
+
+
+def participant_pages(participant: Participant) -> list[Page]:
+    """The participant's whole flow."""
+    return study_flow(len(participant.condition_order))
+
+
+def current_page(participant: Participant) -> Page:
+    """The page the participant is on."""
+    pages = participant_pages(participant)
+    return pages[min(participant.progress, len(pages) - 1)]
+
+
+def condition_position(participant: Participant, page: Page) -> int | None:
+    """The study position of the condition a page belongs to."""
+    return None if page.condition is None else participant.condition_order[page.condition]
+
+
+def submit_page(
+    session: Session, participant: Participant, index: int, answers: dict[str, Any]
+) -> Page:
+    """Store the answers of page ``index`` and move on; returns the next page.
+
+    Only the current page can be submitted, once; the training page ends through the live
+    session, never by a form.
+    """
+    page = current_page(participant)
+    if index != participant.progress:
+        raise PageError(
+            "wrong_page", f"page {index} is not the current page ({participant.progress})"
+        )
+    if page.kind in ("training", "done"):
+        raise PageError("not_a_form", f"the {page.kind} page cannot be submitted")
+    if page.kind == "consent" and answers.get("consent") is not True:
+        raise PageError("no_consent", "the study needs the participant's consent to go on")
+    if page.kind in QUESTIONNAIRES:
+        condition_id = None
+        position = condition_position(participant, page)
+        if position is not None:
+            study = session.get(Study, participant.study_id)
+            condition_id = next(c.id for c in study.conditions if c.position == position)
+        session.add(
+            QuestionnaireResponse(
+                participant_id=participant.id,
+                page=index,
+                name=page.kind,
+                condition_id=condition_id,
+                answers=answers,
+            )
+        )
+    return advance(participant)
+
+
+def advance(participant: Participant) -> Page:
+    """Move the participant to the next page; returns it."""
+    participant.progress += 1
+    page = current_page(participant)
+    if page.kind == "done" and participant.finished_at is None:
+        participant.finished_at = utcnow()
+    return page
+
+
+def describe_participant(participant: Participant) -> dict[str, Any]:
+    """The participant's state as their page needs it."""
+    page = current_page(participant)
+    return {
+        "code": participant.code,
+        "language": participant.language,
+        "condition_order": participant.condition_order,
+        "progress": participant.progress,
+        "pages": len(participant_pages(participant)),
+        "page": {
+            "index": participant.progress,
+            "kind": page.kind,
+            "condition": condition_position(participant, page),
+        },
+    }

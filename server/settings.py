@@ -1,0 +1,78 @@
+"""The server's settings: environment variables (``COACHABLE_*``, ``DATABASE_URL``), ``.env``."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import AliasChoices, Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """Everything a deployment may change; the defaults run a lab machine."""
+
+    model_config = SettingsConfigDict(env_prefix="COACHABLE_", env_file=".env", extra="ignore")
+
+    database_url: str | None = Field(
+        default=None, validation_alias=AliasChoices("DATABASE_URL", "COACHABLE_DATABASE_URL")
+    )
+    """Another database (e.g. PostgreSQL); None uses the embedded SQLite file ``db_path``."""
+    db_path: Path = Path("coachable.db")
+    """The embedded default: a SQLite file, created and migrated on first start."""
+    host: str = "127.0.0.1"
+    port: int = 8000
+    public_url: str | None = None
+    """The address participants use (behind a proxy); default ``http://host:port``."""
+    workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
+    """Worker processes for env stepping, learning and frames (default: one per core)."""
+    frame_pipeline: Literal["palette", "baseline"] = "palette"
+    """``palette``: the env's index image as a fast palette PNG; ``baseline``: gymnasium's
+    ``render()`` and Pillow's PNG encoder at default settings (kept for the benchmark)."""
+    grace_period: float = Field(default=120.0, ge=0)
+    """Seconds a disconnected session keeps its agent in memory, waiting for the page to return."""
+    writer_interval: float = Field(default=0.5, gt=0, le=1.0)
+    """Seconds between two batch writes of steps (at most one second)."""
+    ping_interval: float = Field(default=1.0, gt=0)
+    """Seconds between two clock-sync pings on a live connection."""
+    ping_burst: int = Field(default=8, ge=1)
+    """Pings sent in quick succession when a page connects, before the first frame."""
+    hello_timeout: float = Field(default=10.0, gt=0)
+    """Seconds a new WebSocket has to send its hello."""
+    ws_max_size: int = 65536
+    """Largest message a browser may send, in bytes."""
+    seed_demo: bool = True
+    """Create the demo study when the database holds no study."""
+    behind_tls: bool = False
+    """The server is reached over HTTPS (directly or through a proxy): cookies get ``Secure``."""
+    admin_session_hours: float = Field(default=12.0, gt=0)
+    """Hours a dashboard login lasts."""
+    login_attempts: int = Field(default=5, ge=1)
+    """Failed dashboard logins allowed per address within ``login_window_s``."""
+    login_window_s: float = Field(default=300.0, gt=0)
+    """Seconds over which failed logins are counted."""
+    significance_level: float = Field(default=0.01, gt=0, lt=1)
+    """The level of the results' Wilcoxon tests (thesis 5.3.1: 0.01)."""
+    confidence_level: float = Field(default=0.8, gt=0, lt=1)
+    """The default confidence of the learning curves' bands (thesis 5.3.1: 80 %)."""
+
+    @property
+    def embedded(self) -> bool:
+        """True when the database is the embedded SQLite file (migrated automatically)."""
+        return self.database_url is None
+
+    @property
+    def url(self) -> str:
+        """The SQLAlchemy URL of the database in use."""
+        if self.database_url is not None:
+            return self.database_url
+        return f"sqlite:///{self.db_path.expanduser().resolve()}"
+
+    @property
+    def base_url(self) -> str:
+        """Where participants reach the server."""
+        if self.public_url:
+            return self.public_url.rstrip("/")
+        host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
+        return f"http://{host}:{self.port}"

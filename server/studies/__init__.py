@@ -1,0 +1,1 @@
+"""Studies and their conditions: what is trained, how, and in which order."""

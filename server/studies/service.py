@@ -1,0 +1,98 @@
+"""Studies in the database: create, find, describe."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, selectinload
+
+from envs import study_info
+from server.db.models import Condition, Study
+from server.studies.demo import DEMO_STUDY
+from server.studies.spec import KINDS, StudySpec
+
+
+def create_study(session: Session, spec: StudySpec) -> Study:
+    """Store a validated study with its conditions; ValueError if the slug is taken."""
+    if session.scalar(select(Study.id).where(Study.slug == spec.slug)) is not None:
+        raise ValueError(f"slug: a study called {spec.slug!r} exists already")
+    study = Study(
+        slug=spec.slug,
+        name=spec.name,
+        description=spec.description,
+        languages=list(spec.languages),
+        condition_order=spec.condition_order,
+        is_open=spec.is_open,
+    )
+    for position, condition in enumerate(spec.conditions):
+        study.conditions.append(Condition(position=position, **condition.resolved()))
+    session.add(study)
+    session.flush()
+    return study
+
+
+def seed_demo(session: Session) -> Study | None:
+    """Create the demo study when the database holds no study yet."""
+    if session.scalar(select(func.count(Study.id))):
+        return None
+    return create_study(session, DEMO_STUDY)
+
+
+def get_study(session: Session, slug: str) -> Study | None:
+    """The study with link ``slug``, conditions loaded."""
+    return session.scalar(
+        select(Study).where(Study.slug == slug).options(selectinload(Study.conditions))
+    )
+
+
+def list_studies(session: Session) -> list[Study]:
+    """Every study, conditions loaded, oldest first."""
+    query = select(Study).options(selectinload(Study.conditions)).order_by(Study.id)
+    return list(session.scalars(query))
+
+
+def condition_kinds(condition: Condition) -> tuple[str, ...]:
+    """The events a participant may send in ``condition``, the veto included where allowed."""
+    veto = study_info(condition.env).veto if condition.veto is None else condition.veto
+    return KINDS[condition.interaction] + (("veto",) if veto else ())
+
+
+def describe_condition(condition: Condition) -> dict[str, Any]:
+    """A condition as the API shows it."""
+    return {
+        "position": condition.position,
+        "name": condition.name,
+        "env": condition.env,
+        "algorithm": condition.algorithm,
+        "hyperparameters": condition.hyperparameters,
+        "interaction": condition.interaction,
+        "kinds": list(condition_kinds(condition)),
+        "step_wait_ms": condition.step_wait_ms,
+        "interaction_limit": condition.interaction_limit,
+        "episodes_per_run": condition.episodes_per_run,
+        "runs": condition.runs,
+        "familiarization": condition.familiarization,
+        "resettable": condition.resettable,
+        "stoppable": condition.stoppable,
+        "countdown_s": condition.countdown_s,
+    }
+
+
+def describe_study(study: Study, base_url: str) -> dict[str, Any]:
+    """A study as the API shows it, with its participant link."""
+    return {
+        "slug": study.slug,
+        "name": study.name,
+        "description": study.description,
+        "languages": study.languages,
+        "condition_order": study.condition_order,
+        "open": study.is_open,
+        "link": study_link(study, base_url),
+        "conditions": [describe_condition(c) for c in study.conditions],
+    }
+
+
+def study_link(study: Study, base_url: str) -> str:
+    """The link participants open."""
+    return f"{base_url}/s/{study.slug}"

@@ -1,0 +1,128 @@
+"""Designing studies: the thesis's templates, TOML in and out, clone, edit, open and close."""
+
+from __future__ import annotations
+
+import pytest
+
+from server.admin.design import SpecError, spec_from_toml, spec_to_toml, templates
+from server.studies.service import get_study
+from tests.admin.seed import seed_study
+
+THESIS_STUDIES = {
+    "mountain-car-1": ["Advice", "TAMER"],
+    "mountain-car-2": ["Advice", "TAMER"],
+    "lunar-lander-expert": ["TAMER", "Advice", "TAMER AB", "TAMER CS", "Advice AB", "Advice CS"],
+    "lunar-lander-non-experts": ["TAMER AB", "Advice AB"],
+    "taxi-slow-fast": [
+        "TAMER slow",
+        "Supervised Advice slow",
+        "TAMER fast",
+        "Supervised Advice fast",
+    ],
+}
+
+
+@pytest.mark.parametrize("slug", sorted(THESIS_STUDIES))
+def test_thesis_templates_validate_and_round_trip(slug):
+    spec = spec_from_toml(templates()[slug])
+    assert [c.name for c in spec.conditions] == THESIS_STUDIES[slug]
+    assert spec_from_toml(spec_to_toml(spec)) == spec
+
+
+def test_template_settings_follow_the_thesis():
+    taxi = spec_from_toml(templates()["taxi-slow-fast"])
+    assert [c.step_wait_ms for c in taxi.conditions] == [1200, 1200, 800, 800]
+    assert {c.interaction_limit for c in taxi.conditions} == {20}
+    car2 = spec_from_toml(templates()["mountain-car-2"])
+    assert all(c.stoppable and c.resettable and c.countdown_s == 5.0 for c in car2.conditions)
+    assert all(c.interaction_limit is None for c in car2.conditions)
+    car1 = spec_from_toml(templates()["mountain-car-1"])
+    assert (car1.conditions[0].runs, car1.conditions[0].episodes_per_run) == (3, 7)
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (('env = "taxi"', 'env = "taxl"'), "conditions[0].env: unknown environment 'taxl'"),
+        (("runs = 1", "runs = 0"), "conditions[0].runs: Input should be greater than or equal"),
+        (('interaction = "feedback"', 'interaction = "advice"'), "conditions[0].interaction: "),
+        (("countdown_s = 3.0", "countdown = 3.0"), "conditions[0].countdown: Extra inputs"),
+        (('slug = "taxi-slow-fast"', 'slug = "Taxi"'), "slug: String should match pattern"),
+        (("step_wait_ms = 1200", "step_wait_ms = [1"), "toml: "),
+    ],
+)
+def test_validation_messages_name_the_field(change, message):
+    with pytest.raises(SpecError) as raised:
+        spec_from_toml(templates()["taxi-slow-fast"].replace(*change, 1))
+    assert any(m.startswith(message) for m in raised.value.messages), raised.value.messages
+
+
+def test_create_from_template_then_clone_close_and_download(app, admin_client):
+    page = admin_client.get("/admin/studies/new?template=taxi-slow-fast")
+    assert "Supervised Advice fast" in page.text
+    toml = templates()["taxi-slow-fast"]
+    created = admin_client.post(
+        "/admin/studies",
+        data={"toml": toml, "csrf_token": admin_client.csrf},
+        follow_redirects=False,
+    )
+    assert (
+        created.status_code == 303
+        and created.headers["location"] == "/admin/studies/taxi-slow-fast"
+    )
+    study = app.state.db.call(get_study, "taxi-slow-fast")
+    assert [c.step_wait_ms for c in study.conditions] == [1200, 1200, 800, 800]
+    assert study.condition_order == "fixed" and not study.is_open
+
+    again = admin_client.post(
+        "/admin/studies", data={"toml": toml, "csrf_token": admin_client.csrf}
+    )
+    assert again.status_code == 422 and "slug: a study called" in again.text
+
+    bad = admin_client.post(
+        "/admin/studies",
+        data={"toml": toml.replace("runs = 1", "runs = -1", 1), "csrf_token": admin_client.csrf},
+    )
+    assert bad.status_code == 422 and "conditions[0].runs:" in bad.text
+
+    cloned = admin_client.post(
+        "/admin/studies/taxi-slow-fast/clone",
+        data={"new_slug": "taxi-2", "new_name": "Taxi again", "csrf_token": admin_client.csrf},
+        follow_redirects=False,
+    )
+    assert cloned.status_code == 303
+    copy = app.state.db.call(get_study, "taxi-2")
+    assert copy.name == "Taxi again" and len(copy.conditions) == 4
+
+    opened = admin_client.post(
+        "/admin/studies/taxi-2/open",
+        data={"is_open": "true", "csrf_token": admin_client.csrf},
+        follow_redirects=False,
+    )
+    assert opened.status_code == 303 and app.state.db.call(get_study, "taxi-2").is_open
+
+    file = admin_client.get("/admin/studies/taxi-2/study.toml")
+    assert spec_from_toml(file.text).slug == "taxi-2"
+
+
+def test_edit_only_until_someone_joins(app, admin_client):
+    toml = templates()["mountain-car-1"]
+    admin_client.post("/admin/studies", data={"toml": toml, "csrf_token": admin_client.csrf})
+    edited = admin_client.post(
+        "/admin/studies/mountain-car-1/edit",
+        data={"toml": toml.replace("runs = 3", "runs = 2"), "csrf_token": admin_client.csrf},
+        follow_redirects=False,
+    )
+    assert edited.status_code == 303
+    assert [c.runs for c in app.state.db.call(get_study, "mountain-car-1").conditions] == [2, 2]
+    seed_study(app.state.db, "joined")
+    page = admin_client.get("/admin/studies/joined")
+    assert "Participants have joined" in page.text
+    refused = admin_client.post(
+        "/admin/studies/joined/edit",
+        data={
+            "toml": spec_to_toml(spec_from_toml(toml)).replace("mountain-car-1", "joined"),
+            "csrf_token": admin_client.csrf,
+        },
+    )
+    assert refused.status_code == 422 and "clone it to change them" in refused.text

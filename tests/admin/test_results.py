@@ -1,0 +1,169 @@
+"""The results page and API against a direct computation with scipy on the database's numbers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+from sqlalchemy import text
+
+from server.analysis.stats import confidence_band, first_last_sums, paired_wilcoxon
+from tests.admin.seed import EPISODES, seed_study
+
+
+@pytest.fixture
+def seeded(app, admin_client):
+    seed_study(app.state.db)
+    return admin_client
+
+
+def run_returns(db, condition_name):
+    """{(participant, try): returns by episode} straight from SQL, early runs filled by hand."""
+    rows = db.call(
+        lambda s: s.execute(
+            text(
+                "SELECT r.participant_id, r.number, e.ret, r.id FROM episode e "
+                "JOIN training_run r ON r.id = e.run_id JOIN condition c ON c.id = r.condition_id "
+                "WHERE c.name = :name AND e.counted ORDER BY r.id, e.number"
+            ),
+            {"name": condition_name},
+        ).all()
+    )
+    evaluations = dict(
+        db.call(lambda s: s.execute(text("SELECT run_id, returns FROM evaluation")).all())
+    )
+    runs = {}
+    for participant, number, ret, run_id in rows:
+        runs.setdefault((participant, number, run_id), []).append(ret)
+    filled = {}
+    for (participant, number, run_id), returns in runs.items():
+        if len(returns) < EPISODES:
+            import json
+
+            mean = float(np.mean(json.loads(evaluations[run_id])))
+            returns = returns + [mean] * (EPISODES - len(returns))
+        filled[(participant, number)] = returns
+    return filled
+
+
+def run_interactions(db, condition_name):
+    """{(participant, try): accepted interactions per episode} straight from SQL."""
+    rows = db.call(
+        lambda s: s.execute(
+            text(
+                "SELECT r.participant_id, r.number, e.number, "
+                "(SELECT count(*) FROM interaction i WHERE i.episode_id = e.id AND i.accepted) "
+                "FROM episode e JOIN training_run r ON r.id = e.run_id "
+                "JOIN condition c ON c.id = r.condition_id WHERE c.name = :name "
+                "ORDER BY r.id, e.number"
+            ),
+            {"name": condition_name},
+        ).all()
+    )
+    runs = {}
+    for participant, number, _episode, count in rows:
+        runs.setdefault((participant, number), []).append(count)
+    return runs
+
+
+def test_p_values_match_scipy_on_the_database(app, seeded):
+    db = app.state.db
+    advice, tamer = run_returns(db, "Advice"), run_returns(db, "TAMER")
+    keys = sorted(advice)
+    expected_return = stats.wilcoxon([sum(advice[k]) for k in keys], [sum(tamer[k]) for k in keys])
+    ia, it = run_interactions(db, "Advice"), run_interactions(db, "TAMER")
+    expected_interactions = stats.wilcoxon([sum(ia[k]) for k in keys], [sum(it[k]) for k in keys])
+    first = [sum(v[:2]) for v in ia.values()]
+    last = [sum(v[-2:]) for v in ia.values()]
+    expected_first_last = stats.wilcoxon(first, last)
+
+    api = seeded.get("/api/admin/studies/results/results").json()
+    between = {t["metric"]: t for t in api["between_conditions"]}
+    assert between["training_return"]["n"] == 15
+    assert between["training_return"]["p_value"] == pytest.approx(expected_return.pvalue, abs=1e-12)
+    assert between["interactions"]["p_value"] == pytest.approx(
+        expected_interactions.pvalue, abs=1e-12
+    )
+    advice_test = next(t for t in api["first_vs_last"] if t["condition"] == "Advice")
+    assert advice_test["n"] == 15
+    assert advice_test["p_value"] == pytest.approx(expected_first_last.pvalue, abs=1e-12)
+    tamer_test = next(t for t in api["first_vs_last"] if t["condition"] == "TAMER")
+    assert tamer_test["n"] == 14, "the run finished after two episodes has no last two of its own"
+
+    page = seeded.get("/admin/studies/results/results")
+    assert page.status_code == 200
+    for p in (expected_return.pvalue, expected_interactions.pvalue, expected_first_last.pvalue):
+        assert f"{p:.5f}" in page.text
+    assert page.text.count("<svg") == 3
+
+
+def test_significance_level_is_configurable(seeded):
+    strict = seeded.get("/api/admin/studies/results/results").json()
+    assert strict["significance_level"] == 0.01
+    test = next(t for t in strict["between_conditions"] if t["metric"] == "training_return")
+    assert 0.01 < test["p_value"] < 0.05 and not test["significant"]
+    loose = seeded.get("/api/admin/studies/results/results?alpha=0.05").json()
+    assert next(t for t in loose["between_conditions"] if t["metric"] == "training_return")[
+        "significant"
+    ]
+
+
+def test_learning_curve_band_at_the_chosen_confidence(app, seeded):
+    tamer = run_returns(app.state.db, "TAMER")
+    third = [v[2] for v in tamer.values()]
+    low, high = stats.t.interval(0.8, len(third) - 1, loc=np.mean(third), scale=stats.sem(third))
+    result = seeded.get("/api/admin/studies/results/results?level=0.8").json()
+    curve = result["conditions"][1]["curve"]
+    assert curve["mean"][2] == pytest.approx(np.mean(third))
+    assert (curve["low"][2], curve["high"][2]) == pytest.approx((low, high))
+    wider = seeded.get("/api/admin/studies/results/results?level=0.95").json()
+    assert wider["conditions"][1]["curve"]["low"][2] < curve["low"][2]
+
+
+def test_run_finished_early_is_filled_with_its_evaluation_mean_or_left_out(app, seeded):
+    condition = seeded.get("/api/admin/studies/results/results").json()["conditions"][1]
+    assert condition["runs_finished_early"] == 1 and condition["runs_filled"] == 1
+    assert condition["curve"]["n"] == [15] * EPISODES
+    assert condition["evaluation"]["mean_return"] == -115.0
+    assert condition["evaluation"]["success_rate"] == 0.75
+    app.state.db.call(lambda s: s.execute(text("DELETE FROM evaluation")))
+    condition = seeded.get("/api/admin/studies/results/results").json()["conditions"][1]
+    assert len(condition["runs_left_out"]) == 1 and condition["curve"]["n"] == [14] * EPISODES
+
+
+def test_interactions_by_kind_and_duration(app, seeded):
+    result = seeded.get("/api/admin/studies/results/results").json()
+    advice, tamer = result["conditions"]
+    assert set(advice["interactions_per_episode"]) == {"advice:left", "advice:none", "advice:right"}
+    assert set(tamer["interactions_per_episode"]) == {"good", "bad"}
+    per_episode = [np.mean([v[0] for v in run_interactions(app.state.db, "Advice").values()])]
+    first = sum(series[0] for series in advice["interactions_per_episode"].values())
+    assert first == pytest.approx(per_episode[0]), "refused events are not counted"
+    # Run durations are 60 s + 10 s for TAMER + the try number: means 62 s and 72 s.
+    assert advice["mean_duration_s"] == 62.0 and tamer["mean_duration_s"] == 72.0
+
+
+def test_questionnaire_summary(seeded):
+    result = seeded.get("/api/admin/studies/results/results").json()
+    final = next(q for q in result["questionnaires"] if q["questionnaire"] == "final")
+    assert final["questions"]["better"] == {"advice": 4, "feedback": 1}
+
+
+def test_charts_are_svg(seeded):
+    for name in ("curves", "interactions", "evaluation"):
+        response = seeded.get(f"/admin/studies/results/charts/{name}.svg")
+        assert response.status_code == 200
+        assert response.headers["content-type"].startswith("image/svg+xml")
+        assert response.text.startswith("<svg")
+    assert seeded.get("/admin/studies/results/charts/pie.svg").status_code == 404
+    assert seeded.get("/api/admin/studies/nothing/results").status_code == 404
+
+
+def test_statistics_by_hand():
+    band = confidence_band([[1.0, 2.0], [3.0]], 0.8)
+    # Two values 1 and 3: mean 2, sd sqrt(2), sem 1, t(0.9, 1 dof) = 3.0777.
+    assert band.mean == [2.0, 2.0] and band.n == [2, 1]
+    assert band.low[0] == pytest.approx(2 - 3.0776835) and band.low[1] is None
+    assert first_last_sums([5, 4, 3, 2, 1]) == (9.0, 3.0)
+    assert first_last_sums([5, 4, 3]) is None
+    assert paired_wilcoxon([1, 2], [1, 2]).p_value is None

@@ -1,0 +1,120 @@
+"""Fixtures for the server tests: a real SQLite file, uvicorn on loopback, participants."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+import uvicorn
+
+from server.app import create_app
+from server.settings import Settings
+from server.studies.service import create_study
+from server.studies.spec import ConditionSpec, StudySpec
+
+
+@dataclass
+class LiveServer:
+    """A running server: its app, address and database."""
+
+    app: Any
+    port: int
+    server: uvicorn.Server
+    thread: threading.Thread
+
+    @property
+    def url(self) -> str:
+        """The HTTP base address."""
+        return f"http://127.0.0.1:{self.port}"
+
+    @property
+    def ws_url(self) -> str:
+        """The live WebSocket's address."""
+        return f"ws://127.0.0.1:{self.port}/ws/live"
+
+    @property
+    def db(self) -> Any:
+        """The server's database."""
+        return self.app.state.db
+
+    def stop(self) -> None:
+        """Stop uvicorn (and with it the workers) and wait for it."""
+        self.server.should_exit = True
+        self.thread.join(30)
+        assert not self.thread.is_alive(), "the server did not stop"
+
+
+def start_server(db_path: Path, **overrides: Any) -> LiveServer:
+    """uvicorn with a fresh app on a free loopback port, in a background thread."""
+    settings = Settings(db_path=db_path, seed_demo=False, workers=2, grace_period=3.0, **overrides)
+    app = create_app(settings)
+    sock = socket.socket()
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    config = uvicorn.Config(app, log_level="warning", ws_max_size=settings.ws_max_size)
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError("the test server did not start")
+        time.sleep(0.05)
+    return LiveServer(app, port, server, thread)
+
+
+@pytest.fixture(scope="module")
+def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """One server per test module; each test makes its own study."""
+    running = start_server(tmp_path_factory.mktemp("live") / "coachable.db")
+    yield running
+    running.stop()
+
+
+def fast_condition(**fields: Any) -> ConditionSpec:
+    """A Mountain Car condition fast enough for tests (fields override)."""
+    base = {
+        "name": "Advice",
+        "env": "mountain_car",
+        "algorithm": "advice",
+        "interaction": "advice",
+        "hyperparameters": {"a": {"alpha": 0.05}},
+        "step_wait_ms": 25,
+        "episodes_per_run": 2,
+        "runs": 1,
+        "familiarization": False,
+        "resettable": True,
+        "stoppable": True,
+        "countdown_s": 0.1,
+        "interaction_limit": None,
+    }
+    return ConditionSpec(**{**base, **fields})
+
+
+def add_study(db: Any, slug: str, *conditions: ConditionSpec) -> None:
+    """Store a study with ``conditions`` in fixed order."""
+    spec = StudySpec(slug=slug, name=slug, condition_order="fixed", conditions=list(conditions))
+    db.call(create_study, spec)
+
+
+def join_training(base_url: str, slug: str) -> str:
+    """A new participant of ``slug``, moved on to the first training page; their token."""
+    with httpx.Client(base_url=base_url, timeout=30) as client:
+        r = client.post(f"/api/studies/{slug}/participants", json={"language": "en"})
+        r.raise_for_status()
+        token = r.json()["token"]
+        headers = {"Authorization": f"Bearer {token}"}
+        for page, answers in ((0, {"consent": True}), (1, {"age": "21-29"}), (2, {})):
+            r = client.post(
+                f"/api/participant/pages/{page}", json={"answers": answers}, headers=headers
+            )
+            r.raise_for_status()
+        assert r.json()["page"]["kind"] == "training"
+    return token

@@ -1,0 +1,608 @@
+// The training page: the live frames of the agent and the participant's feedback, advice and
+// vetoes over the live protocol (docs/protocol.md; server/live/sim_client.py is the same page in
+// Python). Frames are painted in requestAnimationFrame and each paint is reported with its time;
+// every input is stamped with the time of its event, on the browser's clock.
+
+import { icon } from "./icons.js";
+
+const root = document.getElementById("training");
+const M = JSON.parse(document.getElementById("messages").textContent);
+const lang = root.dataset.lang;
+const token = root.dataset.token;
+const canvas = document.getElementById("canvas");
+const ctx = canvas.getContext("2d");
+const $ = (id) => document.getElementById(id);
+
+const LIT = "rgb(255, 196, 0)";
+const FAINT = "rgb(150, 150, 150)";
+const EDGE = "rgb(40, 40, 40)";
+const DIRECTIONS = { up: [0, -1], right: [1, 0], down: [0, 1], left: [-1, 0] };
+const KEY_NAMES = {
+  ArrowUp: "keys.arrow_up",
+  ArrowDown: "keys.arrow_down",
+  ArrowLeft: "keys.arrow_left",
+  ArrowRight: "keys.arrow_right",
+  "+": "keys.plus",
+  "-": "keys.minus",
+  " ": "keys.space",
+};
+const FATAL = new Set(["replaced", "unknown_token", "not_training", "worker_failed", "server_error"]);
+const RETRY_MS = [250, 500, 1000, 2000, 3000, 5000];
+const GIVE_UP_MS = 120_000;
+
+/** The message ``key`` in the page's language with its {placeholders} filled in. */
+function t(key, args = {}) {
+  const message = M[key] ?? `⟦${key}⟧`;
+  return message.replace(/\{(\w+)\}/g, (whole, name) => (name in args ? String(args[name]) : whole));
+}
+
+/** The browser's clock in epoch milliseconds at an event (protocol: timeOrigin + timeStamp). */
+const eventTime = (event) => performance.timeOrigin + event.timeStamp;
+const now = () => performance.timeOrigin + performance.now();
+
+const state = {
+  ws: null,
+  welcome: null,
+  onScreen: null, // header of the frame painted last
+  pending: null, // {header, bitmap} decoded, waiting for the next paint
+  newestSeq: -1,
+  rafQueued: false,
+  running: false,
+  phase: null,
+  connectedOnce: sessionStorage.getItem(`coachable-seq-${token.slice(0, 8)}`) !== null,
+  lostAt: null,
+  attempt: 0,
+  fatal: false,
+  countdownTimer: null,
+};
+
+// -- connection ------------------------------------------------------------------------------
+
+function connect() {
+  const scheme = location.protocol === "https:" ? "wss" : "ws";
+  const ws = new WebSocket(`${scheme}://${location.host}/ws/live`);
+  ws.binaryType = "arraybuffer";
+  state.ws = ws;
+  ws.addEventListener("open", () => {
+    const last = sessionStorage.getItem(`coachable-seq-${token.slice(0, 8)}`);
+    ws.send(
+      JSON.stringify({
+        type: "hello",
+        token,
+        resume: state.connectedOnce,
+        last_seq: last === null ? null : Number(last),
+      }),
+    );
+  });
+  ws.addEventListener("message", (event) => {
+    if (typeof event.data === "string") control(JSON.parse(event.data));
+    else frame(event.data);
+  });
+  ws.addEventListener("close", (event) => closed(ws, event));
+}
+
+function closed(ws, event) {
+  if (ws !== state.ws) return;
+  state.ws = null;
+  state.running = false;
+  updateButtons();
+  if (state.fatal) return;
+  if (event.code === 1008) {
+    // The participant is no longer on a training page: the server shows the right one.
+    location.reload();
+    return;
+  }
+  state.lostAt ??= performance.now();
+  if (performance.now() - state.lostAt > GIVE_UP_MS) {
+    banner(t("training.reconnect_failed"), true);
+    return;
+  }
+  banner(t("training.connection_lost"));
+  const wait = RETRY_MS[Math.min(state.attempt, RETRY_MS.length - 1)];
+  state.attempt += 1;
+  setTimeout(connect, wait);
+}
+
+function send(message) {
+  if (state.ws && state.ws.readyState === WebSocket.OPEN) {
+    state.ws.send(JSON.stringify(message));
+    return true;
+  }
+  return false;
+}
+
+// -- what the server sends -------------------------------------------------------------------
+
+function control(message) {
+  switch (message.type) {
+    case "ping":
+      send({ type: "pong", id: message.id, t: now() });
+      return;
+    case "welcome":
+      welcome(message);
+      return;
+    case "run_start":
+      runStart(message);
+      return;
+    case "countdown":
+      countdown(message);
+      return;
+    case "episode_end":
+      episodeEnd(message);
+      return;
+    case "run_end":
+      runEnd(message);
+      return;
+    case "training_end":
+      trainingEnd();
+      return;
+    case "ack":
+      ack(message);
+      return;
+    case "error":
+      error(message);
+      return;
+    default:
+      return;
+  }
+}
+
+function welcome(message) {
+  const reconnected = state.lostAt !== null;
+  state.welcome = message;
+  state.connectedOnce = true;
+  state.lostAt = null;
+  state.attempt = 0;
+  if (reconnected || message.resumed) {
+    banner(t("training.reconnected"));
+    setTimeout(() => banner(null), 2000);
+  } else {
+    banner(null);
+  }
+  buildControls(message);
+}
+
+function runStart(message) {
+  state.phase = message.phase;
+  $("phase").textContent =
+    message.phase === "familiarization" ? t("familiarization.title") : t("training.title");
+  $("hud-run").textContent =
+    message.phase === "familiarization"
+      ? t("familiarization.intro")
+      : t("training.run", { i: message.run, n: message.runs });
+  updateEpisodeControls();
+}
+
+function countdown(message) {
+  state.running = false;
+  updateButtons();
+  const ends = performance.now() + message.seconds * 1000;
+  const key = $("message").dataset.after === "run" ? "training.next_run" : "training.next_episode";
+  const first = !$("message").dataset.after;
+  showMessage();
+  clearInterval(state.countdownTimer);
+  const tick = () => {
+    const left = Math.max(0, Math.ceil((ends - performance.now()) / 1000));
+    if (first) {
+      $("message-text").textContent = t("training.starts_in", { s: left });
+      $("countdown").textContent = "";
+    } else {
+      $("countdown").textContent = t(key, { s: left });
+    }
+    if (left <= 0) clearInterval(state.countdownTimer);
+  };
+  tick();
+  state.countdownTimer = setInterval(tick, 200);
+}
+
+function episodeEnd(message) {
+  state.running = false;
+  updateButtons();
+  // Success / Failure only for an episode that ran to its end, not for a reset one.
+  const judged = message.success !== null && message.outcome !== "reset";
+  const outcome = $("outcome");
+  outcome.textContent = judged ? t(message.success ? "training.success" : "training.failure") : "";
+  outcome.className = `outcome ${judged ? (message.success ? "good" : "bad") : ""}`;
+  $("message-text").textContent = t("training.episode_over");
+  $("countdown").textContent = "";
+  $("message").dataset.after = "episode";
+  showMessage();
+}
+
+function runEnd(message) {
+  state.running = false;
+  updateButtons();
+  $("outcome").textContent = "";
+  $("countdown").textContent = "";
+  if (message.phase === "familiarization") {
+    $("message-text").textContent = t("familiarization.done");
+    $("message").dataset.after = "";
+  } else {
+    $("message-text").textContent = message.more ? t("training.run_over") : t("training.finished");
+    $("message").dataset.after = message.more ? "run" : "";
+  }
+  showMessage();
+}
+
+function trainingEnd() {
+  state.fatal = true; // nothing to reconnect to: the flow moves on
+  $("outcome").textContent = "";
+  $("message-text").textContent = t("training.finished");
+  $("countdown").textContent = "";
+  showMessage();
+  setTimeout(() => location.reload(), 800);
+}
+
+function ack(message) {
+  if (message.interactions_left !== undefined) showLeft(message.interactions_left);
+  const labels = {
+    feedback: null,
+    advice: () => t("training.sent_advice", { action: actionLabel(state.lastAdvice) }),
+    veto: () => t("training.sent_veto"),
+  };
+  if (message.kind === "feedback") {
+    $("sent").textContent = state.lastFeedback > 0 ? t("training.sent_good") : t("training.sent_bad");
+  } else if (labels[message.kind]) {
+    $("sent").textContent = labels[message.kind]();
+  }
+  $("sent").className = "sent";
+}
+
+function error(message) {
+  const text = M[`errors.${message.code}`] ?? t("errors.refused");
+  if (FATAL.has(message.code)) {
+    state.fatal = message.code === "replaced" || message.code === "worker_failed" || message.code === "server_error";
+    if (message.code === "unknown_token" || message.code === "not_training") {
+      location.reload();
+      return;
+    }
+    banner(text, true);
+    return;
+  }
+  $("sent").textContent = text;
+  $("sent").className = "sent refused";
+}
+
+// -- frames ----------------------------------------------------------------------------------
+
+async function frame(data) {
+  const view = new DataView(data);
+  const length = view.getUint32(0, false);
+  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(data, 4, length)));
+  const png = new Blob([new Uint8Array(data, 4 + length)], { type: "image/png" });
+  state.newestSeq = Math.max(state.newestSeq, header.seq);
+  const bitmap = await createImageBitmap(png);
+  if (header.seq < state.newestSeq && state.pending && state.pending.header.seq > header.seq) {
+    bitmap.close();
+    return; // a newer frame is already waiting
+  }
+  if (state.pending) state.pending.bitmap.close(); // replaced before it was painted: not reported
+  state.pending = { header, bitmap };
+  if (!state.running) {
+    state.running = true;
+    hideMessage();
+    updateButtons();
+  }
+  if (!state.rafQueued) {
+    state.rafQueued = true;
+    requestAnimationFrame(paint);
+  }
+}
+
+function paint(timestamp) {
+  state.rafQueued = false;
+  const next = state.pending;
+  state.pending = null;
+  if (!next) return;
+  const { header, bitmap } = next;
+  if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
+    canvas.width = bitmap.width;
+    canvas.height = bitmap.height;
+    canvas.style.aspectRatio = `${bitmap.width} / ${bitmap.height}`;
+    canvas.style.setProperty("--aspect", String(bitmap.width / bitmap.height));
+  }
+  ctx.drawImage(bitmap, 0, 0);
+  bitmap.close();
+  if (header.overlay) drawOverlay(header.overlay);
+  state.onScreen = header;
+  send({ type: "shown", seq: header.seq, t: performance.timeOrigin + timestamp });
+  sessionStorage.setItem(`coachable-seq-${token.slice(0, 8)}`, String(header.seq));
+  hud(header);
+}
+
+/** The planned action where the server says: arrows around the agent or the box under the car. */
+function drawOverlay(overlay) {
+  ctx.save();
+  ctx.lineWidth = 1.5;
+  if (overlay.kind === "segments") {
+    const n = overlay.slots.length;
+    const height = Math.max(6, Math.floor(overlay.size / 4));
+    const left = overlay.x - Math.floor(overlay.size / 2);
+    const top = overlay.y - Math.floor(height / 2);
+    const width = overlay.size / n;
+    for (let i = 0; i < n; i += 1) {
+      const x0 = Math.round(left + i * width);
+      const x1 = Math.round(left + (i + 1) * width) - 1;
+      if (i === overlay.lit) {
+        ctx.fillStyle = LIT;
+        ctx.fillRect(x0, top, x1 - x0 + 1, height);
+        ctx.strokeStyle = EDGE;
+      } else {
+        ctx.strokeStyle = FAINT;
+      }
+      ctx.strokeRect(x0 + 0.5, top + 0.5, x1 - x0, height - 1);
+    }
+  } else if (overlay.kind === "arrows") {
+    const half = Math.max(3, overlay.size / 3);
+    overlay.slots.forEach((slot, i) => {
+      const [dx, dy] = DIRECTIONS[slot];
+      const cx = overlay.x + dx * overlay.size;
+      const cy = overlay.y + dy * overlay.size;
+      const bx = cx - dx * half;
+      const by = cy - dy * half;
+      ctx.beginPath();
+      ctx.moveTo(cx + dx * half, cy + dy * half);
+      ctx.lineTo(bx - dy * half, by + dx * half);
+      ctx.lineTo(bx + dy * half, by - dx * half);
+      ctx.closePath();
+      if (i === overlay.lit) {
+        ctx.fillStyle = LIT;
+        ctx.fill();
+        ctx.strokeStyle = EDGE;
+      } else {
+        ctx.strokeStyle = FAINT;
+      }
+      ctx.stroke();
+    });
+  }
+  ctx.restore();
+}
+
+function hud(header) {
+  if (header.phase === "training") {
+    $("hud-run").textContent = t("training.run", { i: header.run, n: header.runs });
+    $("hud-episode").textContent = t("training.episode", { i: header.episode, n: header.episodes });
+  } else {
+    $("hud-episode").textContent = "";
+  }
+  if (state.phase !== header.phase) {
+    state.phase = header.phase;
+    $("phase").textContent =
+      header.phase === "familiarization" ? t("familiarization.title") : t("training.title");
+    updateEpisodeControls();
+  }
+  showLeft(header.interactions_left);
+}
+
+function showLeft(left) {
+  $("hud-left").textContent =
+    left === null ? t("training.unlimited") : t("training.interactions_left", { n: left });
+}
+
+// -- the participant's inputs ----------------------------------------------------------------
+
+function interact(kind, fields, event) {
+  if (!state.running) {
+    $("sent").textContent = t("errors.not_running");
+    $("sent").className = "sent refused";
+    return;
+  }
+  const message = { type: kind, id: crypto.randomUUID(), t: eventTime(event), ...fields };
+  if (state.onScreen) message.frame = state.onScreen.seq;
+  if (kind === "feedback") state.lastFeedback = fields.value;
+  if (kind === "advice") state.lastAdvice = fields.action;
+  send(message);
+}
+
+function actionLabel(index) {
+  const action = state.welcome?.actions.find((a) => a.index === index);
+  return action ? (action.label[lang] ?? action.label.en) : "";
+}
+
+function keyNames(keys) {
+  return keys.map((k) => (KEY_NAMES[k] ? t(KEY_NAMES[k]) : k)).join(", ");
+}
+
+function button({ label, text, iconName, className, onClick, testid }) {
+  const b = document.createElement("button");
+  b.type = "button";
+  b.className = `button ${className ?? ""}`;
+  b.setAttribute("aria-label", label);
+  b.title = label;
+  if (testid) b.dataset.testid = testid;
+  if (iconName) b.append(icon(iconName));
+  if (text) {
+    const span = document.createElement("span");
+    span.textContent = text;
+    b.append(span);
+  }
+  b.addEventListener("click", onClick);
+  return b;
+}
+
+function buildControls(welcome) {
+  const controls = $("controls");
+  controls.replaceChildren();
+  const keys = $("keys");
+  keys.replaceChildren();
+  const addKey = (text) => {
+    const li = document.createElement("li");
+    li.textContent = text;
+    keys.append(li);
+  };
+  if (welcome.kinds.includes("feedback")) {
+    const row = document.createElement("div");
+    row.className = "row feedback";
+    row.append(
+      button({
+        label: t("training.good_label"),
+        text: t("training.good"),
+        iconName: "thumb-up",
+        className: "interact good",
+        testid: "good",
+        onClick: (e) => interact("feedback", { value: 1 }, e),
+      }),
+      button({
+        label: t("training.bad_label"),
+        text: t("training.bad"),
+        iconName: "thumb-down",
+        className: "interact bad",
+        testid: "bad",
+        onClick: (e) => interact("feedback", { value: -1 }, e),
+      }),
+    );
+    controls.append(row);
+    addKey(t("training.keys_feedback"));
+  }
+  if (welcome.kinds.includes("advice")) {
+    const heading = document.createElement("p");
+    heading.className = "controls-heading";
+    heading.textContent = t("training.advice");
+    const row = document.createElement("div");
+    row.className = "row advice";
+    for (const action of welcome.actions) {
+      const label = action.label[lang] ?? action.label.en;
+      row.append(
+        button({
+          label: t("training.advise_label", { action: label, key: keyNames(action.keys) }),
+          text: label,
+          iconName: action.icon,
+          className: "interact",
+          testid: `advise-${action.name}`,
+          onClick: (e) => interact("advice", { action: action.index }, e),
+        }),
+      );
+    }
+    controls.append(heading, row);
+    addKey(t("training.keys_advice"));
+  }
+  if (welcome.kinds.includes("veto")) {
+    controls.append(
+      button({
+        label: t("training.veto_label"),
+        text: t("training.veto"),
+        iconName: "stop",
+        className: "interact veto",
+        testid: "veto",
+        onClick: (e) => interact("veto", {}, e),
+      }),
+    );
+    addKey(t("training.keys_veto"));
+  }
+  updateEpisodeControls();
+  updateButtons();
+}
+
+function updateEpisodeControls() {
+  const welcome = state.welcome;
+  const box = $("episode-controls");
+  box.replaceChildren();
+  if (!welcome) return;
+  if (welcome.resettable && state.phase !== "familiarization") {
+    box.append(
+      button({
+        label: t("training.reset_label"),
+        text: t("training.reset"),
+        iconName: "reset",
+        className: "interact secondary",
+        testid: "reset",
+        onClick: (e) => {
+          if (state.running) send({ type: "reset", t: eventTime(e) });
+        },
+      }),
+    );
+  }
+  if (state.phase === "familiarization") {
+    box.append(
+      button({
+        label: t("familiarization.end"),
+        text: t("familiarization.end"),
+        iconName: "check",
+        className: "secondary",
+        testid: "finish",
+        onClick: (e) => send({ type: "finish", t: eventTime(e) }),
+      }),
+    );
+  } else if (welcome.stoppable) {
+    box.append(
+      button({
+        label: t("training.finish_label"),
+        text: t("training.finish"),
+        iconName: "flag",
+        className: "secondary",
+        testid: "finish",
+        onClick: (e) => {
+          const t0 = eventTime(e);
+          if (window.confirm(t("training.finish_confirm"))) send({ type: "finish", t: t0 });
+        },
+      }),
+    );
+  }
+  updateButtons();
+}
+
+function updateButtons() {
+  for (const b of root.querySelectorAll("button.interact")) {
+    b.disabled = !state.running;
+  }
+}
+
+function onKey(event) {
+  const welcome = state.welcome;
+  if (!welcome || event.ctrlKey || event.metaKey || event.altKey) return;
+  if (event.target instanceof HTMLInputElement || event.target instanceof HTMLTextAreaElement) return;
+  const key = event.key;
+  let handled = null;
+  if (welcome.kinds.includes("feedback")) {
+    if ((welcome.feedback_keys.good ?? []).includes(key)) handled = ["feedback", { value: 1 }];
+    else if ((welcome.feedback_keys.bad ?? []).includes(key)) handled = ["feedback", { value: -1 }];
+  }
+  if (!handled && welcome.kinds.includes("advice")) {
+    const action = welcome.actions.find((a) => a.keys.includes(key));
+    if (action) handled = ["advice", { action: action.index }];
+  }
+  if (!handled && key === " " && welcome.kinds.includes("veto")) handled = ["veto", {}];
+  if (!handled) return;
+  event.preventDefault(); // no scrolling, no second press through a focused button
+  if (event.repeat) return; // a held key is one press
+  interact(handled[0], handled[1], event);
+}
+
+// -- messages on the page --------------------------------------------------------------------
+
+function banner(text, withReload = false) {
+  const el = $("banner");
+  if (!text) {
+    el.hidden = true;
+    el.replaceChildren();
+    return;
+  }
+  el.hidden = false;
+  el.className = `banner ${withReload ? "fatal" : ""}`;
+  el.replaceChildren(document.createTextNode(text));
+  if (withReload) {
+    const b = document.createElement("button");
+    b.type = "button";
+    b.className = "button";
+    b.textContent = t("buttons.reload");
+    b.addEventListener("click", () => location.reload());
+    el.append(" ", b);
+  }
+}
+
+function showMessage() {
+  $("message").hidden = false;
+}
+
+function hideMessage() {
+  clearInterval(state.countdownTimer);
+  $("message").hidden = true;
+  $("message-text").textContent = "";
+  $("outcome").textContent = "";
+  $("countdown").textContent = "";
+  $("message").dataset.after = "";
+}
+
+window.addEventListener("keydown", onKey);
+banner(t("training.connecting"));
+connect();
