@@ -1,4 +1,6 @@
 # Coachable: `make serve` runs the study server with a demo study, `make test` runs the suite.
+HOST ?= 127.0.0.1
+PORT ?= 8000
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
@@ -6,7 +8,7 @@ STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: serve test lint bench browser clean
+.PHONY: serve demo test test-slow lint bench browser clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -27,11 +29,19 @@ browser:
 	@command -v chromium >/dev/null || { $(SUDO) apt-get update -qq && \
 		$(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; }
 
+# Creates and migrates ./coachable.db on first start and seeds the demo study.
 serve: $(STAMP)
+	$(BIN)/coachable serve --host $(HOST) --port $(PORT)
+
+demo: $(STAMP)
 	$(BIN)/coachable demo mountain_car --out demo
 
 test: $(DEV_STAMP) browser
 	$(BIN)/python -m pytest -q
+
+# The full reproductions of the thesis's simulations (minutes each).
+test-slow: $(DEV_STAMP)
+	$(BIN)/python -m pytest -q -m slow
 
 lint: $(DEV_STAMP)
 	$(BIN)/ruff check .
