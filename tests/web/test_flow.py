@@ -39,9 +39,11 @@ def study(web_server: Any) -> str:
         SLUG,
         fast_condition(
             name="Mountain Car advice",
-            step_wait_ms=50,
+            # 200 steps of 100 ms: an episode outlasts a reload on a busy machine, and the
+            # message between episodes stays up long enough to be seen.
+            step_wait_ms=100,
             familiarization=True,
-            countdown_s=0.5,
+            countdown_s=2.0,
         ),
         fast_condition(
             name="Taxi feedback",
