@@ -19,14 +19,6 @@ from simulation.simulate import run_experiment
 EXPERIMENTS = Path(__file__).resolve().parents[2] / "experiments"
 
 
-@pytest.fixture
-def full_run(request):
-    """Skip a full reproduction unless the slow tests were asked for (``pytest -m slow``)."""
-    expression = request.config.getoption("markexpr") or ""
-    if "slow" not in expression or "not slow" in expression:
-        pytest.skip("a full reproduction of minutes: run with -m slow")
-
-
 def reproduce(
     name: str,
     out: Path,
@@ -92,7 +84,7 @@ def test_gridworld(tmp_path):
 
 
 @pytest.mark.slow
-def test_gridworld_full(tmp_path, full_run):
+def test_gridworld_full(tmp_path):
     _, data = reproduce("gridworld", tmp_path)
     check_gridworld(data)
 
@@ -117,7 +109,7 @@ def test_taxi(tmp_path):
 
 
 @pytest.mark.slow
-def test_taxi_full(tmp_path, full_run):
+def test_taxi_full(tmp_path):
     _, data = reproduce("taxi", tmp_path)
     check_taxi(data)
 
@@ -151,7 +143,7 @@ def test_mountain_car(tmp_path):
 
 
 @pytest.mark.slow
-def test_mountain_car_full(tmp_path, full_run):
+def test_mountain_car_full(tmp_path):
     _, data = reproduce("mountain_car", tmp_path)
     check_mountain_car(data)
 
@@ -199,7 +191,7 @@ def test_mountain_car_reward(tmp_path):
 
 
 @pytest.mark.slow
-def test_mountain_car_reward_full(tmp_path, full_run):
+def test_mountain_car_reward_full(tmp_path):
     _, data = reproduce("mountain_car_reward", tmp_path)
     check_mountain_car_reward(data, 150)
 
@@ -238,7 +230,7 @@ def test_sarsa_textbook(tmp_path):
 
 
 @pytest.mark.slow
-def test_sarsa_textbook_full(tmp_path, full_run):
+def test_sarsa_textbook_full(tmp_path):
     _, data = reproduce("mountain_car_sarsa", tmp_path)
     episode = solved_at(data["SARSA(λ) α = 0.5/8"]["train"])
     assert episode is not None and 190 <= episode <= 230, episode

@@ -33,7 +33,7 @@ def web_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]
 def browser() -> Iterator[Any]:
     """Debian's headless Chromium driven by Playwright."""
     if CHROMIUM is None:
-        pytest.skip(
+        pytest.fail(
             "the browser tests need Chromium: `chromium` is not on PATH (make test installs it)"
         )
     from playwright.sync_api import sync_playwright
