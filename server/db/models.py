@@ -201,6 +201,12 @@ class Episode(Base):
     frames_sent: Mapped[int] = mapped_column(Integer, default=0)
     frames_shown: Mapped[int] = mapped_column(Integer, default=0)
     frames_dropped: Mapped[int] = mapped_column(Integer, default=0)
+    lateness_p50: Mapped[float | None] = mapped_column(nullable=True)
+    """Median of the steps' lateness (frame sent minus deadline), ms."""
+    lateness_p99: Mapped[float | None] = mapped_column(nullable=True)
+    lateness_max: Mapped[float | None] = mapped_column(nullable=True)
+    reanchors: Mapped[int] = mapped_column(Integer, default=0)
+    """Times the pace slipped: after a pause, or a step more than one step late."""
     t_started: Mapped[float | None] = mapped_column(nullable=True)
     t_ended: Mapped[float | None] = mapped_column(nullable=True)
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import statistics
 from collections import deque
 from typing import TYPE_CHECKING, Any
@@ -42,7 +43,7 @@ from server.live.protocol import (
     Welcome,
     encode_frame,
 )
-from server.live.scheduler import DeadlineSchedule
+from server.live.scheduler import DeadlineSchedule, lateness_summary
 from server.live.screen import Screen
 from server.live.workers import WorkerError
 
@@ -91,6 +92,8 @@ class EpisodeState:
         """Steps whose rows are queued for the writer."""
         self.due: dict[int, float] = {}
         self.pauses = 0
+        self.lateness: dict[str, float | None] = {}
+        self.reanchors = 0
 
 
 class LiveSession:
@@ -337,7 +340,7 @@ class LiveSession:
         frame = await self._call("start", seed=seed, t=t, t_show=t + self._display_latency())
         schedule = DeadlineSchedule(self.condition.step_wait, anchor=t)
         ep.running = True
-        await self._send_frame(ep, frame, first=True, due=schedule.due(0))
+        schedule.sent(0, await self._send_frame(ep, frame, first=True, due=schedule.due(0)))
         end: dict[str, Any] | None = None
         while end is None:
             command = await self._sleep_until(schedule.due(ep.step + 1))
@@ -365,7 +368,16 @@ class LiveSession:
                 end = result["end"]
                 break
             ep.step += 1
-            await self._send_frame(ep, result["frame"], first=True, due=schedule.due(ep.step))
+            sent = await self._send_frame(
+                ep, result["frame"], first=True, due=schedule.due(ep.step)
+            )
+            # More than a step behind (an overloaded machine): the pace slips rather than
+            # catching up in a burst of frames the participant could not follow.
+            schedule.sent(ep.step, sent)
+        ep.lateness = {
+            k: None if math.isnan(v) else v for k, v in lateness_summary(schedule.lateness).items()
+        }
+        ep.reanchors = schedule.reanchors
         await self._finish_episode(ep, end, conn)
         return end
 
@@ -388,7 +400,8 @@ class LiveSession:
 
     async def _send_frame(
         self, ep: EpisodeState, frame: dict[str, Any], first: bool, due: float
-    ) -> None:
+    ) -> float:
+        """Send a frame of ``ep``; returns when it went out."""
         self.seq += 1
         plan = self.plan
         t = self.hub.clock.now()
@@ -411,6 +424,7 @@ class LiveSession:
             ep.due[frame["step"]] = due
         if self.connected:
             await self.connection.send_bytes(encode_frame(header, frame["png"]))
+        return t
 
     def _queue_step(self, ep: EpisodeState, step: dict[str, Any]) -> None:
         index = step["index"]
@@ -473,6 +487,10 @@ class LiveSession:
                 "frames_sent": screen.sent,
                 "frames_shown": screen.shown,
                 "frames_dropped": screen.dropped,
+                "lateness_p50": ep.lateness["p50"],
+                "lateness_p99": ep.lateness["p99"],
+                "lateness_max": ep.lateness["max"],
+                "reanchors": ep.reanchors,
                 "t_ended": self.hub.clock.now(),
             },
         )

@@ -147,6 +147,8 @@ def test_reload_mid_episode_resumes_with_no_gap_in_steps(live_server):
     runs, episodes, steps, _ = run_rows(live_server.db, token)
     (episode,) = episodes[runs[0].id]
     assert episode.pauses == 1 and episode.outcome in ("terminated", "truncated")
+    assert episode.reanchors >= 1  # the schedule starts again after the pause
+    assert episode.lateness_p50 is not None and episode.lateness_max >= episode.lateness_p99
     assert [s.index for s in steps[episode.id]] == list(range(episode.steps))
 
 

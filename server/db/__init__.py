@@ -1,0 +1,1 @@
+"""The database: tables, the engine and its thread, and the Alembic migrations run from Python."""

@@ -1,0 +1,1 @@
+"""Live training sessions: the protocol, clocks, the deadline scheduler, workers and storage."""
