@@ -138,5 +138,12 @@ def frame_with_overlay(env: Any, action: int | None) -> np.ndarray:
 
 def rgb_from_indexed(index: np.ndarray, palette: bytes) -> np.ndarray:
     """The RGB image (H×W×3 uint8) an index image and its palette stand for."""
-    colors = np.frombuffer(palette, dtype=np.uint8).reshape(-1, 3)
-    return colors[index]
+    # Pillow's palette conversion is several times faster than numpy's fancy indexing.
+    image = Image.fromarray(np.ascontiguousarray(index, dtype=np.uint8))
+    image.putpalette(palette)
+    return np.array(image.convert("RGB"))
+
+
+def paste_opaque(index: np.ndarray, box: tuple[slice, slice], pixels: np.ndarray) -> None:
+    """Paste an index sprite into ``index`` at ``box``; 255 marks its transparent pixels."""
+    np.copyto(index[box], pixels, where=pixels != 255)

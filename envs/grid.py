@@ -19,6 +19,7 @@ from functools import cached_property
 import numpy as np
 from PIL import Image, ImageDraw
 
+from envs.frames import rgb_from_indexed
 from envs.study import ActionInfo, Overlay
 
 Cell = tuple[int, int]
@@ -405,10 +406,7 @@ class GridCanvas:
 
     def rgb(self, index: np.ndarray) -> np.ndarray:
         """The RGB image (H×W×3 uint8) of an index image of this canvas."""
-        # Pillow's palette conversion is several times faster than numpy's fancy indexing here.
-        image = Image.fromarray(index)
-        image.putpalette(PALETTE)
-        return np.array(image.convert("RGB"))
+        return rgb_from_indexed(index, PALETTE)
 
 
 def arrow_overlay(cell: Cell, cell_size: int, action: int | None) -> Overlay:

@@ -11,7 +11,7 @@ from gymnasium.envs.box2d.lunar_lander import LunarLander as GymLunarLander
 from gymnasium.utils import EzPickle
 from PIL import Image, ImageDraw
 
-from envs.frames import rgb_from_indexed
+from envs.frames import paste_opaque, rgb_from_indexed
 from envs.study import ActionInfo, Overlay, StudyInfo
 
 VIEW_W = VIEWPORT_W
@@ -257,8 +257,7 @@ class LunarLander(GymLunarLander):
                 path = [self._to_frame(*(transform * v * SCALE)) for v in fixture.shape.vertices]
                 draw.polygon(path, fill=BODY, outline=OUTLINE)
         index = np.array(image)
-        region = index[self._flag_box]
-        np.copyto(region, self._flag_pixels, where=self._flag_pixels != 255)
+        paste_opaque(index, self._flag_box, self._flag_pixels)
         return index, PALETTE
 
     def render(self) -> np.ndarray:

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium.envs.classic_control.mountain_car import MountainCarEnv
 from PIL import Image, ImageDraw
 
-from envs.frames import rgb_from_indexed
+from envs.frames import paste_opaque, rgb_from_indexed
 from envs.study import ActionInfo, Overlay, StudyInfo
 
 WIDTH, HEIGHT = 600, 400
@@ -213,8 +213,7 @@ class MountainCar(MountainCarEnv):
             r = WHEEL_RADIUS
             draw.ellipse((wx - r, wy - r, wx + r, wy + r), fill=WHEEL)
         index = np.array(image)
-        region = index[self._flag_box]
-        np.copyto(region, self._flag_pixels, where=self._flag_pixels != 255)
+        paste_opaque(index, self._flag_box, self._flag_pixels)
         return index, PALETTE
 
     def render(self) -> np.ndarray:
