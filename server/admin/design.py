@@ -88,6 +88,12 @@ def spec_of_study(study: Study) -> StudySpec:
         languages=study.languages,
         condition_order=study.condition_order,
         is_open=study.is_open,
+        participant_cap=study.participant_cap,
+        consent=study.consent,
+        questionnaires=study.questionnaires or {},
+        completion_code=study.completion_code,
+        redirect_url=study.redirect_url,
+        evaluation={"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         conditions=[
             {
                 "name": c.name,
@@ -127,8 +133,10 @@ def toml_value(value: Any) -> str:
 
 def spec_to_toml(spec: StudySpec) -> str:
     """The study as a TOML file that ``spec_from_toml`` reads back to the same spec."""
-    data = spec.model_dump()
-    conditions = data.pop("conditions")
+    data = spec.model_dump(exclude_none=True, exclude={"conditions"})
+    conditions = [c.model_dump() for c in spec.conditions]
+    if not data.get("questionnaires"):
+        data.pop("questionnaires", None)
     lines = [f"{k} = {toml_value(v)}" for k, v in data.items()]
     for condition in conditions:
         lines += ["", "[[conditions]]"]

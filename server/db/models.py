@@ -54,6 +54,18 @@ class Study(Base):
     condition_order: Mapped[str] = mapped_column(String(16), default="random")
     """``random`` per participant, ``latin`` (balanced Latin square) or ``fixed``."""
     is_open: Mapped[bool] = mapped_column(Boolean, default=True)
+    participant_cap: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    """The most participants who may join; None: no cap."""
+    consent: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    """The consent text per language; None: the message catalog's."""
+    questionnaires: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    """Replaced forms by name: a template's name or a whole form as data."""
+    completion_code: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    redirect_url: Mapped[str | None] = mapped_column(Text, nullable=True)
+    evaluation_episodes: Mapped[int] = mapped_column(Integer, default=100)
+    """Episodes each run's learned model is evaluated for; 0: none."""
+    evaluation_model: Mapped[str] = mapped_column(String(16), default="q")
+    """``q`` or ``fused``: which model the evaluation plays."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     conditions: Mapped[list[Condition]] = relationship(

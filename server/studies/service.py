@@ -24,12 +24,29 @@ def create_study(session: Session, spec: StudySpec) -> Study:
         languages=list(spec.languages),
         condition_order=spec.condition_order,
         is_open=spec.is_open,
+        **study_options(spec),
     )
     for position, condition in enumerate(spec.conditions):
         study.conditions.append(Condition(position=position, **condition.resolved()))
     session.add(study)
     session.flush()
     return study
+
+
+def study_options(spec: StudySpec) -> dict[str, Any]:
+    """The study's columns beyond name, languages and order: texts, forms, cap, evaluation."""
+    return {
+        "participant_cap": spec.participant_cap,
+        "consent": spec.consent,
+        "questionnaires": {
+            name: form if isinstance(form, str) else form.model_dump(exclude_none=True)
+            for name, form in spec.questionnaires.items()
+        },
+        "completion_code": spec.completion_code,
+        "redirect_url": spec.redirect_url,
+        "evaluation_episodes": spec.evaluation.episodes,
+        "evaluation_model": spec.evaluation.model,
+    }
 
 
 def seed_demo(session: Session) -> Study | None:
@@ -88,6 +105,10 @@ def describe_study(study: Study, base_url: str) -> dict[str, Any]:
         "languages": study.languages,
         "condition_order": study.condition_order,
         "open": study.is_open,
+        "participant_cap": study.participant_cap,
+        "completion_code": study.completion_code,
+        "redirect_url": study.redirect_url,
+        "evaluation": {"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         "link": study_link(study, base_url),
         "conditions": [describe_condition(c) for c in study.conditions],
     }

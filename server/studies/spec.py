@@ -8,6 +8,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from agents.registry import ALGORITHMS, make_agent
 from envs import ENVS, study_info
+from server.forms.schema import Form, Text, templates
 
 InteractionKind = Literal["feedback", "advice", "both"]
 KINDS: dict[str, tuple[str, ...]] = {
@@ -75,8 +76,24 @@ class ConditionSpec(BaseModel):
         return data
 
 
+QuestionnaireName = Literal["demographics", "impression", "final"]
+"""The questionnaires of the flow a study may replace with its own."""
+
+
+class EvaluationSpec(BaseModel):
+    """How each training run's learned model is evaluated after the run (thesis 5.3.1)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    episodes: Annotated[int, Field(ge=0, le=10_000)] = 100
+    """Episodes played without interaction; 0: no evaluation."""
+    model: Literal["q", "fused"] = "q"
+    """``q``: the reward model alone, as in the thesis; ``fused``: the policy used in training
+    (the only choice for algorithms without a reward model)."""
+
+
 class StudySpec(BaseModel):
-    """A study: its link, languages, the order of its conditions, and the conditions."""
+    """A study: its link, languages, texts, forms, the order of its conditions, the conditions."""
 
     model_config = ConfigDict(extra="forbid")
 
@@ -86,4 +103,37 @@ class StudySpec(BaseModel):
     languages: Annotated[list[Literal["en", "de"]], Field(min_length=1)] = ["en", "de"]
     condition_order: Literal["random", "latin", "fixed"] = "random"
     is_open: bool = True
+    participant_cap: Annotated[int, Field(ge=1)] | None = None
+    """The most participants who may join; None: no cap."""
+    consent: Text | None = None
+    """The information and consent text per language (paragraphs separated by blank lines);
+    None: the thesis's text from the message catalog."""
+    questionnaires: dict[QuestionnaireName, str | Form] = Field(default_factory=dict)
+    """Replacements of the flow's forms: a shipped template's name or a whole form."""
+    completion_code: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = None
+    """Shown on the thank-you page (e.g. a recruiting platform's completion code)."""
+    redirect_url: Annotated[str, Field(pattern=r"^https?://\S+$", max_length=2000)] | None = None
+    """Where the thank-you page sends the participant; ``{code}`` and ``{pid}`` are replaced
+    by the participant's ID code and recruiting-platform id."""
+    evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
     conditions: Annotated[list[ConditionSpec], Field(min_length=1)]
+
+    @model_validator(mode="after")
+    def _check_texts(self) -> StudySpec:
+        if self.consent is not None:
+            missing = sorted(set(self.languages) - self.consent.keys())
+            if missing:
+                raise ValueError(f"consent: no text in {', '.join(missing)}")
+        known = templates()
+        for name, form in self.questionnaires.items():
+            if isinstance(form, str):
+                if form not in known:
+                    raise ValueError(
+                        f"questionnaires.{name}: no form template {form!r}; "
+                        f"known: {', '.join(known)}"
+                    )
+                continue
+            missing = sorted(set(self.languages) - set(form.languages))
+            if missing:
+                raise ValueError(f"questionnaires.{name}: no text in {', '.join(missing)}")
+        return self

@@ -126,3 +126,53 @@ def test_edit_only_until_someone_joins(app, admin_client):
         },
     )
     assert refused.status_code == 422 and "clone it to change them" in refused.text
+
+
+OPTIONS = """
+participant_cap = 30
+completion_code = "C0MPLETE-42"
+redirect_url = "https://recruit.example/done?code={code}&pid={pid}"
+evaluation = { episodes = 25, model = "fused" }
+consent = { en = "We record your clicks.\\n\\nStop at any time.", de = "Wir speichern Klicks." }
+questionnaires = { final = "final_taxi" }
+"""
+
+
+def test_study_options_are_stored_and_round_trip(app):
+    text = templates()["mountain-car-2"].replace(
+        'condition_order = "random"', 'condition_order = "random"' + OPTIONS
+    )
+    spec = spec_from_toml(text)
+    assert spec.participant_cap == 30 and spec.evaluation.model == "fused"
+    assert spec_from_toml(spec_to_toml(spec)) == spec
+    from server.admin.design import spec_of_study
+    from server.studies.service import create_study
+
+    db = app.state.db
+    db.call(create_study, spec.model_copy(update={"slug": "with-options"}))
+    stored = db.call(lambda s: spec_of_study(get_study(s, "with-options")))
+    options = ("participant_cap", "consent", "questionnaires", "completion_code", "redirect_url")
+    assert [getattr(stored, k) for k in options] == [getattr(spec, k) for k in options]
+    assert stored.evaluation == spec.evaluation
+    assert stored.consent["en"].startswith("We record your clicks.")
+    assert stored.questionnaires == {"final": "final_taxi"}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ("participant_cap = 0", "participant_cap: Input should be greater than or equal to 1"),
+        ('redirect_url = "ftp://x"', "redirect_url: String should match pattern"),
+        ('consent = { en = "Only English." }', "consent: no text in de"),
+        ('questionnaires = { final = "final_chess" }', "questionnaires.final: no form template"),
+        ('questionnaires = { exit = "impression" }', "questionnaires.exit"),
+        ('evaluation = { model = "policy" }', "evaluation.model: Input should be 'q' or 'fused'"),
+    ],
+)
+def test_study_option_typos_name_the_field(change, message):
+    text = templates()["mountain-car-2"].replace(
+        'condition_order = "random"', f'condition_order = "random"\n{change}'
+    )
+    with pytest.raises(SpecError) as err:
+        spec_from_toml(text)
+    assert any(m.startswith(message) for m in err.value.messages), err.value.messages
