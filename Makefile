@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: serve demo test test-slow lint bench browser clean
+.PHONY: serve demo test test-slow soak lint bench browser clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +44,10 @@ test: $(DEV_STAMP) browser
 # The full reproductions of the thesis's simulations (minutes each).
 test-slow: $(DEV_STAMP)
 	$(BIN)/python -m pytest -q -m slow
+
+# Twenty live sessions for ten minutes: memory stays flat, no row is lost.
+soak: $(DEV_STAMP)
+	$(BIN)/python -m pytest -q -s -m soak
 
 lint: $(DEV_STAMP)
 	$(BIN)/ruff check .

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import math
 import os
 import random
 import signal
@@ -26,7 +27,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,6 +58,17 @@ class Result:
     client_cpu: float
     floor_p99: float
     """p99 lateness of the bare probe process over the same window, ms."""
+    events: int = 0
+    """Feedback and advice events the pages sent in the window."""
+    ack_p50: float = math.nan
+    """Median time from a key press to its acknowledgement (committed), ms."""
+    ack_p99: float = math.nan
+    rss_samples: list[tuple[float, float]] = field(default_factory=list)
+    """(seconds into the window, server RSS in MB), when sampled."""
+    lost_events: int = 0
+    """Events acknowledged to a page but missing from the database."""
+    lost_steps: int = 0
+    """Frames painted by a page whose step has no row in the database."""
 
     @property
     def held(self) -> bool:
@@ -166,10 +178,32 @@ async def join(base: str, n: int) -> list[str]:
     return tokens
 
 
+@dataclass
+class Window:
+    """What the pages saw over the measured window."""
+
+    t0: float
+    t1: float
+    cpu: float
+    rss_growth: float
+    client_cpu: float
+    floor: list[float]
+    ack_ms: list[float]
+    rss_samples: list[tuple[float, float]]
+    acked: set[str]
+    painted: list[tuple[str, int, int, int]]
+    """(token, run, episode number, step) of every frame a page painted."""
+
+
 async def drive(
-    port: int, tokens: list[str], warmup: float, seconds: float, server_pid: int
-) -> tuple[float, float, float, float, float]:
-    """Run the pages; returns the measured window, CPU seconds, RSS growth and client CPU."""
+    port: int,
+    tokens: list[str],
+    warmup: float,
+    seconds: float,
+    server_pid: int,
+    sample_every: float | None = None,
+) -> Window:
+    """Run the pages for ``warmup`` + ``seconds``; what they saw in the measured window."""
     from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 
     pids = process_tree(server_pid)
@@ -199,19 +233,74 @@ async def drive(
     )
     t0 = time.time()
     cpu0, client0 = cpu_seconds(pids), time.process_time()
-    await asyncio.sleep(seconds)
+    samples = []
+    if sample_every:
+        while time.time() - t0 < seconds:
+            samples.append((time.time() - t0, rss_mb(process_tree(server_pid))))
+            await asyncio.sleep(min(sample_every, max(0.0, seconds - (time.time() - t0))))
+    else:
+        await asyncio.sleep(seconds)
     t1 = time.time()
     out, _ = await probe.communicate()
     floor = [float(x) * 1000 for x in out.split()]
     cpu1, client1 = cpu_seconds(pids), time.process_time()
     rss = rss_mb(pids)
+    await asyncio.sleep(1.0)  # acknowledgements of the last presses arrive
     for page in pages:
         await page.close()
-    return t0, t1, cpu1 - cpu0, rss - rss_idle, client1 - client0, floor
+    ack_ms = [
+        (page.answered[p.id] - p.local) * 1000
+        for page in pages
+        for p in page.presses
+        if t0 <= p.local <= t1 and p.id in page.answered
+    ]
+    acked = {m["id"] for page in pages for m in page.messages if m["type"] == "ack"}
+    painted = [
+        (page.token, int(p.header["run"]), int(p.header["episode"]), p.step)
+        for page in pages
+        for p in page.paints.values()
+        if p.header["phase"] == "training"
+    ]
+    return Window(
+        t0,
+        t1,
+        cpu1 - cpu0,
+        rss - rss_idle,
+        client1 - client0,
+        floor,
+        ack_ms,
+        samples,
+        acked,
+        painted,
+    )
 
 
-def measure(pipeline: str, n: int, warmup: float, seconds: float) -> Result:
-    """Start a server, run N pages, read the steps back."""
+def lost_rows(db_path: Path, window: Window) -> tuple[int, int]:
+    """Acknowledged events missing from the database; painted steps without a step row."""
+    import sqlite3
+
+    with sqlite3.connect(db_path) as con:
+        stored = {r[0] for r in con.execute("SELECT client_id FROM interaction")}
+        steps = set(
+            con.execute(
+                'SELECT p.token, r.number, e.number, s."index" FROM step s '
+                "JOIN episode e ON s.episode_id = e.id JOIN training_run r ON e.run_id = r.id "
+                "JOIN participant p ON r.participant_id = p.id WHERE r.kind = 'training'"
+            )
+        )
+    # A painted frame of step k shows the state before action k: its row is written once the
+    # action executes, so the last frame of each page may have none yet.
+    last = {}
+    for token, run, episode, step in window.painted:
+        last[token] = max(last.get(token, (0, 0, -1)), (run, episode, step))
+    missing = [p for p in window.painted if p[1:] != last[p[0]] and p not in steps]
+    return len(window.acked - stored), len(missing)
+
+
+def measure(
+    pipeline: str, n: int, warmup: float, seconds: float, sample_every: float | None = None
+) -> Result:
+    """Start a server, run N pages, read the steps and events back."""
     import sqlite3
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -244,9 +333,7 @@ def measure(pipeline: str, n: int, warmup: float, seconds: float) -> Result:
                     raise RuntimeError("the server did not start")
                 time.sleep(0.2)
             tokens = asyncio.run(join(base, n))
-            t0, t1, cpu, rss, client_cpu, floor = asyncio.run(
-                drive(port, tokens, warmup, seconds, server.pid)
-            )
+            window = asyncio.run(drive(port, tokens, warmup, seconds, server.pid, sample_every))
         finally:
             server.send_signal(signal.SIGINT)
             try:
@@ -257,9 +344,11 @@ def measure(pipeline: str, n: int, warmup: float, seconds: float) -> Result:
         with sqlite3.connect(db_path) as con:
             rows = con.execute(
                 "SELECT t_sent - t_due, t_shown IS NULL FROM step WHERE t_sent BETWEEN ? AND ?",
-                (t0, t1),
+                (window.t0, window.t1),
             ).fetchall()
+        lost_events, lost_steps = lost_rows(db_path, window)
     late = np.array([r[0] for r in rows]) * 1000
+    t0, t1, ack = window.t0, window.t1, window.ack_ms
     return Result(
         pipeline=pipeline,
         sessions=n,
@@ -268,10 +357,16 @@ def measure(pipeline: str, n: int, warmup: float, seconds: float) -> Result:
         fps=len(rows) / (t1 - t0),
         dropped=int(sum(r[1] for r in rows)),
         frames=len(rows),
-        cpu_per_session=100 * cpu / (t1 - t0) / n,
-        mb_per_session=rss / n,
-        client_cpu=100 * client_cpu / (t1 - t0),
-        floor_p99=float(np.percentile(floor, 99)),
+        cpu_per_session=100 * window.cpu / (t1 - t0) / n,
+        mb_per_session=window.rss_growth / n,
+        client_cpu=100 * window.client_cpu / (t1 - t0),
+        floor_p99=float(np.percentile(window.floor, 99)),
+        events=len(ack),
+        ack_p50=float(np.percentile(ack, 50)) if ack else math.nan,
+        ack_p99=float(np.percentile(ack, 99)) if ack else math.nan,
+        rss_samples=window.rss_samples,
+        lost_events=lost_events,
+        lost_steps=lost_steps,
     )
 
 

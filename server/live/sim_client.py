@@ -74,6 +74,8 @@ class Press:
     step: int | None
     episode: int | None
     fields: dict[str, Any] = field(default_factory=dict)
+    local: float = 0.0
+    """True seconds of the press on this machine (the server's clock)."""
 
 
 class Behaviour(Protocol):
@@ -146,6 +148,8 @@ class SimulatedPage:
         self.frames_received = 0
         self.paints: dict[int, Paint] = {}
         self.presses: list[Press] = []
+        self.answered: dict[str, float] = {}
+        """True seconds at which each event's ack or refusal reached the page, by event id."""
         self.on_screen: Paint | None = None
         self._ids = itertools.count(1)
         self._origin = time.time()
@@ -252,6 +256,9 @@ class SimulatedPage:
             self.send({"type": "pong", "id": message["id"], "t": self.browser_time() * 1000.0})
             return
         self.messages.append(message)
+        ref = message.get("id") if message.get("type") == "ack" else message.get("ref")
+        if isinstance(ref, str):
+            self.answered.setdefault(ref, self.local())
         self._changed.set()
 
     def _frame(self, data: bytes) -> None:
@@ -291,7 +298,8 @@ class SimulatedPage:
 
     def press(self, type: str, **fields: Any) -> Press:  # noqa: A002 - the protocol's name
         """Press a key now: send the event with the browser time and the frame on screen."""
-        t = self.browser_time()
+        local = self.local()
+        t = self.browser_time(local)
         shown = self.on_screen
         event_id = f"e{next(self._ids)}-{self.rng.getrandbits(32):08x}"
         message = {"type": type, "id": event_id, "t": t * 1000.0, **fields}
@@ -305,6 +313,7 @@ class SimulatedPage:
             shown.step if shown else None,
             int(shown.header["episode"]) if shown else None,
             fields,
+            local,
         )
         self.presses.append(press)
         self.send(message)
