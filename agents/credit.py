@@ -14,7 +14,10 @@ evaluates keeps the scale of a single feature vector: with 1 each instead of 1/k
 to ``F(sum_i w_i f_i) = +-1`` would learn values k times too small for single actions.
 
 ``CreditWindow`` is what the agent keeps: the recent actions with their time on screen, bounded
-so its cost does not grow with the episode.
+so its cost does not grow with the episode. In a simulation the times are exact; in a browser
+each step's time on screen is first predicted and then ``revise``d when the page reports the
+paint, and the window ``retain``s entries long enough for key presses stamped before the latest
+frame (a round trip plus the display delay).
 """
 
 from __future__ import annotations
@@ -84,11 +87,14 @@ class CreditWindow:
     screen stops showing the current action (the episode ended), and ``credit(t)`` when feedback
     arrives at t. ``reset()`` empties the window, e.g. at a new episode.
 
-    Entries that can no longer receive credit are forgotten: with the uniform rule those that left
-    the screen more than ``max_react`` before the latest time seen (so feedback is assumed not to
-    be time-stamped before the latest ``shown``/``end``, less ``max_react``); with ``last_k`` all
-    but the last ``k``.
+    Entries that can no longer receive credit are forgotten: those that left the screen more
+    than ``max_react + retain`` before the latest time seen (feedback is assumed not to be
+    time-stamped earlier than that), with ``last_k`` always keeping the last ``k``. With
+    ``retain = 0`` and ``last_k`` just the last ``k`` are kept.
     """
+
+    retain: float = 0.0
+    """Seconds entries are kept beyond ``max_react`` (class default for older checkpoints)."""
 
     def __init__(
         self,
@@ -96,19 +102,28 @@ class CreditWindow:
         min_react: float = 0.2,
         max_react: float = 0.9,
         k: int = 1,
+        retain: float = 0.0,
     ) -> None:
         if rule not in ("uniform", "last_k"):
             raise ValueError(f"credit rule must be 'uniform' or 'last_k', got {rule!r}")
         _check_react(min_react, max_react)
         if k < 1:
             raise ValueError(f"k must be at least 1, got {k}")
+        if retain < 0:
+            raise ValueError(f"retain must be at least 0, got {retain}")
         self.rule: CreditRule = rule
         self.min_react = float(min_react)
         self.max_react = float(max_react)
         self.k = int(k)
+        self.retain = float(retain)
         # [step, phi, action, start, end]; end is None while the action is still on screen.
-        self._entries: deque[list] = deque(maxlen=self.k if rule == "last_k" else None)
+        fixed = rule == "last_k" and not retain
+        self._entries: deque[list] = deque(maxlen=self.k if fixed else None)
         self._latest = -np.inf
+
+    def retaining(self, retain: float) -> CreditWindow:
+        """An empty window with this rule that keeps entries ``retain`` seconds longer."""
+        return CreditWindow(self.rule, self.min_react, self.max_react, self.k, retain)
 
     def __len__(self) -> int:
         return len(self._entries)
@@ -124,6 +139,21 @@ class CreditWindow:
             self._entries[-1][4] = float(t)
         self._latest = max(self._latest, float(t))
         self._forget()
+
+    def revise(self, step: int, t: float) -> bool:
+        """``step`` was measured on screen from ``t``: its start, and the end of the step before.
+
+        Returns False when the step is no longer (or not yet) in the window.
+        """
+        previous = None
+        for entry in self._entries:
+            if entry[0] == step:
+                entry[3] = float(t)
+                if previous is not None and previous[4] is not None:
+                    previous[4] = float(t)
+                return True
+            previous = entry
+        return False
 
     def reset(self) -> None:
         """Forget every recorded action."""
@@ -147,8 +177,10 @@ class CreditWindow:
         ]
 
     def _forget(self) -> None:
-        if self.rule != "uniform":
+        entries = self._entries
+        if entries.maxlen is not None:
             return  # the deque's maxlen keeps the last k
-        horizon = self._latest - self.max_react
-        while self._entries and self._entries[0][4] is not None and self._entries[0][4] <= horizon:
-            self._entries.popleft()
+        horizon = self._latest - self.max_react - self.retain
+        keep = self.k if self.rule == "last_k" else 0
+        while len(entries) > keep and entries[0][4] is not None and entries[0][4] <= horizon:
+            entries.popleft()

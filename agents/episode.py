@@ -105,8 +105,17 @@ class Episode:
         used = self.counts["feedback"] + self.counts["advice"] + self.counts["veto"]
         return max(0, self.interaction_limit - used)
 
-    def show(self, t: float) -> None:
-        """The planned action of the current step appeared on screen at ``t``."""
+    def show(self, t: float, step: int | None = None) -> None:
+        """The planned action of the current step appeared on screen at ``t``.
+
+        With ``step``: the measured time at which that step (current or earlier) was first on
+        screen, e.g. a browser's paint report arriving a round trip after the prediction; it
+        replaces the predicted time in the credit window.
+        """
+        if step is not None:
+            if self.agent.credit is not None:
+                self.agent.credit.revise(step, t)
+            return
         if self.done:
             return
         if self._t_shown is None:

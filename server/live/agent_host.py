@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import inspect
 import io
-from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -18,7 +17,6 @@ import numpy as np
 from PIL import Image
 
 from agents.agent import FusionAgent
-from agents.credit import CreditWindow
 from agents.episode import Episode
 from agents.registry import make_agent
 from envs import env_class, make_env
@@ -64,56 +62,9 @@ def observation_list(state: Any) -> list[float]:
     return np.asarray(state, dtype=np.float64).ravel().tolist()
 
 
-class LateShownWindow(CreditWindow):
-    """A credit window that takes each step's time on screen when the browser reports it.
-
-    ``Episode.show`` reaches only the current step, with a predicted time; the report that a
-    frame was painted arrives a round trip later, often after the next step began.
-    ``revise(step, t)`` puts the measured time in. And since feedback is stamped with the key
-    press, which lies up to a round trip plus the display delay before the latest frame sent,
-    entries are kept ``retain`` seconds longer than ``CreditWindow`` keeps them (which assumes
-    feedback never predates the latest frame by more than ``max_react``).
-    """
-
-    def __init__(
-        self,
-        rule: str = "uniform",
-        min_react: float = 0.2,
-        max_react: float = 0.9,
-        k: int = 1,
-        retain: float = 5.0,
-    ) -> None:
-        super().__init__(rule, min_react, max_react, k)  # type: ignore[arg-type]
-        self.retain = retain
-        self._entries = deque()  # forgotten by time below, not by a fixed length
-
-    @classmethod
-    def like(cls, window: CreditWindow) -> LateShownWindow:
-        """A late-report window with the rule and reaction times of ``window``."""
-        return cls(window.rule, window.min_react, window.max_react, window.k)
-
-    def plain(self) -> CreditWindow:
-        """An empty ``CreditWindow`` with the same rule, for checkpoints that need no server."""
-        return CreditWindow(self.rule, self.min_react, self.max_react, self.k)
-
-    def revise(self, step: int, t: float) -> bool:
-        """``step`` was first on screen at ``t``; the step before it left the screen then."""
-        previous = None
-        for entry in self._entries:
-            if entry[0] == step:
-                entry[3] = float(t)
-                if previous is not None and previous[4] is not None:
-                    previous[4] = float(t)
-                return True
-            previous = entry
-        return False
-
-    def _forget(self) -> None:
-        horizon = self._latest - self.max_react - self.retain
-        keep = self.k if self.rule == "last_k" else 0
-        entries = self._entries
-        while len(entries) > keep and entries[0][4] is not None and entries[0][4] <= horizon:
-            entries.popleft()
+RETAIN = 5.0
+"""Seconds the credit window keeps steps beyond the reaction window: a key press is stamped up
+to a round trip plus the display delay before the latest frame sent."""
 
 
 class AgentHost:
@@ -135,7 +86,7 @@ class AgentHost:
                 spec.algorithm, self.env, spec.overrides, seed=spec.seed, episodes=spec.episodes
             )
         if self.agent.credit is not None:
-            self.agent.credit = LateShownWindow.like(self.agent.credit)
+            self.agent.credit = self.agent.credit.retaining(RETAIN)
         self.encode = PIPELINES[spec.pipeline]
         self.episode: Episode | None = None
         self._png = b""
@@ -171,10 +122,8 @@ class AgentHost:
 
     def shown(self, updates: list[tuple[int, float]]) -> None:
         """Put measured on-screen times of earlier steps into the credit window."""
-        window = self.agent.credit
-        if isinstance(window, LateShownWindow):
-            for step, t in updates:
-                window.revise(step, t)
+        for step, t in updates:
+            self._current().show(t, step=step)
 
     def start(self, seed: int, t: float, t_show: float) -> dict[str, Any]:
         """A new episode at ``t``, its first frame expected on screen at ``t_show``."""
@@ -249,13 +198,5 @@ class AgentHost:
         return self._summary()
 
     def save(self) -> bytes:
-        """The agent's complete learning state (with a plain credit window, which episodes
-        start empty anyway), loadable without the server."""
-        window = self.agent.credit
-        if not isinstance(window, LateShownWindow):
-            return self.agent.save()
-        self.agent.credit = window.plain()
-        try:
-            return self.agent.save()
-        finally:
-            self.agent.credit = window
+        """The agent's complete learning state, loadable without the server."""
+        return self.agent.save()

@@ -116,3 +116,35 @@ def test_window_reset_forgets_everything():
 def test_window_rejects_unknown_rules():
     with pytest.raises(ValueError, match="'uniform' or 'last_k'"):
         CreditWindow("gaussian")
+
+
+def test_revise_moves_a_steps_start_and_the_end_of_the_step_before():
+    w = CreditWindow("uniform", min_react=0.2, max_react=0.9)
+    phi = np.zeros(1)
+    for step, t in enumerate((0.0, 0.1, 0.2)):
+        w.shown(step, phi, 0, t)
+    assert w.revise(1, 0.15)  # step 1 was painted at 0.15, not 0.1
+    assert not w.revise(7, 0.3)  # never shown: nothing changes
+    credited = w.credit(1.0)  # judges [0.1, 0.8]
+    assert [(s, round(x, 9)) for s, _, _, x in credited] == [
+        (0, round(0.05 / 0.7, 9)),
+        (1, round(0.05 / 0.7, 9)),
+        (2, round(0.6 / 0.7, 9)),
+    ]
+
+
+@pytest.mark.parametrize("rule", ["uniform", "last_k"])
+def test_retain_keeps_steps_for_feedback_stamped_before_the_latest_frame(rule):
+    phi = np.zeros(1)
+    plain, kept = CreditWindow(rule, k=2), CreditWindow(rule, k=2).retaining(5.0)
+    for w in (plain, kept):
+        for step in range(40):  # 0.1 s each, 0.0 .. 4.0
+            w.shown(step, phi, 0, step * 0.1)
+    # A press stamped at 1.0 arrives after the frame of 3.9 went out.
+    assert plain.credit(1.0) == []
+    steps = [s for s, *_ in kept.credit(1.0)]
+    assert steps == ([1, 2, 3, 4, 5, 6, 7] if rule == "uniform" else [9, 10])
+    for step in range(40, 200):
+        kept.shown(step, phi, 0, step * 0.1)
+    # Bounded by time, not by the episode: (0.9 + 5.0) s of 0.1 s steps, and the current one.
+    assert len(kept) <= 61

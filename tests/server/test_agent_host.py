@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from agents.agent import FusionAgent
-from server.live.agent_host import AgentHost, HostSpec, LateShownWindow
+from agents.credit import CreditWindow
+from server.live.agent_host import RETAIN, AgentHost, HostSpec
 
 UNIFORM = {"credit": {"rule": "uniform", "min_react": 0.2, "max_react": 0.9}}
 
@@ -42,13 +43,12 @@ def test_feedback_stamped_before_the_latest_frame_still_finds_its_steps():
     assert [w for _, w in result["credited"]] == pytest.approx([1 / 7] * 7)
 
 
-def test_checkpoints_hold_a_plain_credit_window():
+def test_the_live_window_retains_steps_and_checkpoints_load_without_the_server():
     host = tamer_host()
     host.start(seed=0, t=0.0, t_show=0.0)
-    assert isinstance(host.agent.credit, LateShownWindow)
+    assert type(host.agent.credit) is CreditWindow and host.agent.credit.retain == RETAIN
     agent = FusionAgent.load(host.save())
-    assert type(agent.credit).__name__ == "CreditWindow"
-    assert isinstance(host.agent.credit, LateShownWindow)  # the live agent keeps its own
+    assert type(agent.credit) is CreditWindow
     resumed = AgentHost(
         HostSpec(
             env="mountain_car",
@@ -58,7 +58,7 @@ def test_checkpoints_hold_a_plain_credit_window():
             checkpoint=host.save(),
         )
     )
-    assert isinstance(resumed.agent.credit, LateShownWindow)
+    assert resumed.agent.credit.retain == RETAIN and len(resumed.agent.credit) == 0
 
 
 def test_advice_for_the_current_step_replans_and_comes_with_a_frame():
