@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
 
-from agents.networks import NetworkLearner
-from agents.replay import ReplayMemory
+from agents.learners.human_replay import HumanReplayLearner
 
 
 def weighted_feedback_loss(
@@ -19,51 +18,22 @@ def weighted_feedback_loss(
     return torch.mean(weights * (feedback - predicted) ** 2)
 
 
-class DeepTamer(NetworkLearner):
+class DeepTamer(HumanReplayLearner):
     """DeepTAMER: a network F learned from credited feedback and replayed from a feedback memory.
 
-    Args:
-        n_inputs: length of the feature vector.
-        n_actions: number of discrete actions, one network output each.
-        lr: Adam step size (thesis 5.3.3: 1e-3).
-        batch_size: records per replay step; replay waits until the memory holds this many
-            (thesis 5.3.3: 64).
-        memory_size: credited (features, action, feedback, weight) records the memory holds.
-        hidden: hidden layer sizes (thesis 5.3.3: 150 and 120).
-        seed: seeds the initial parameters and the replay sampling.
-        replay_every: replay on every ``replay_every``-th step without feedback.
-        device: torch device of the network.
-        activation: hidden layer activation.
+    Its memory holds credited (features, action, feedback, weight) records; the arguments are
+    ``HumanReplayLearner``'s.
     """
 
-    def __init__(
-        self,
-        n_inputs: int,
-        n_actions: int,
-        lr: float = 1e-3,
-        batch_size: int = 64,
-        memory_size: int = 10_000,
-        hidden: Sequence[int] = (150, 120),
-        seed: int = 0,
-        replay_every: int = 1,
-        device: str | torch.device = "cpu",
-        activation: str = "relu",
-    ) -> None:
-        if batch_size > memory_size:
-            raise ValueError(f"batch_size ({batch_size}) > memory_size ({memory_size})")
-        memory = ReplayMemory(
-            memory_size,
-            {
-                "phi": ((n_inputs,), np.float32),
-                "action": ((), np.int64),
-                "feedback": ((), np.float32),
-                "weight": ((), np.float32),
-            },
-        )
-        super().__init__(n_inputs, n_actions, memory, lr, hidden, activation, seed, device)
-        self.batch_size = batch_size
-        self.replay_every = replay_every
-        self.n_idle = 0
+    @staticmethod
+    def memory_fields(n_inputs: int, n_actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
+        """Credited steps: features, action, the feedback and its credit weight."""
+        return {
+            "phi": ((n_inputs,), np.float32),
+            "action": ((), np.int64),
+            "feedback": ((), np.float32),
+            "weight": ((), np.float32),
+        }
 
     def update(self, value: float, credited: list[tuple[np.ndarray, int, float]]) -> None:
         """One gradient step towards ``value`` on the steps with weight > 0; remember them."""
@@ -81,12 +51,6 @@ class DeepTamer(NetworkLearner):
         )
         for phi_i, action_i, weight_i in credited:
             self.memory.push(phi=phi_i, action=action_i, feedback=value, weight=weight_i)
-
-    def idle(self) -> None:
-        """A step without feedback: replay a batch of remembered feedback once enough is stored."""
-        self.n_idle += 1
-        if len(self.memory) >= self.batch_size and self.n_idle % self.replay_every == 0:
-            self.train_on(self.memory.sample(self.batch_size, self.rng))
 
     def loss(self, batch: dict[str, np.ndarray]) -> torch.Tensor:
         """The weighted squared feedback error of a batch of (phi, action, feedback, weight)."""
