@@ -15,12 +15,15 @@ from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any, ClassVar
 
+import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 from PIL import Image, ImageDraw
 
 from envs.frames import rgb_from_indexed
-from envs.study import ActionInfo, Overlay
+from envs.study import ActionInfo, Overlay, StudyInfo
 
 Cell = tuple[int, int]
 """(row, col), row 0 at the top."""
@@ -420,3 +423,33 @@ def arrow_overlay(cell: Cell, cell_size: int, action: int | None) -> Overlay:
         slots=ARROW_SLOTS,
         lit=None if action is None else int(action),
     )
+
+
+class GridEnv(gym.Env[np.ndarray, np.int64]):
+    """What the grid envs share: a layout, the four moves, a step budget, arrows around the mover.
+
+    A subclass gives the cell the arrows surround (the property ``position``) and how its frame
+    is drawn (``canvas()``, the background, and ``render_indexed()``).
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 1}
+    study: ClassVar[StudyInfo]
+
+    def __init__(
+        self, render_mode: str | None, layout: str, cell_size: int, max_steps: int | None
+    ) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
+        self.render_mode = render_mode
+        self.layout = Layout.parse(layout)
+        self.cell_size = cell_size
+        self.max_steps = self.study.max_steps if max_steps is None else max_steps
+        self.action_space = spaces.Discrete(len(GRID_ACTIONS))
+
+    def planned_overlay(self, action: int | None) -> Overlay:
+        """Four arrows around the mover, the one of the planned ``action`` lit."""
+        return arrow_overlay(self.position, self.cell_size, action)
+
+    def render(self) -> np.ndarray:
+        """The current frame as an RGB array (rows·cell, cols·cell, 3)."""
+        return self.canvas().rgb(self.render_indexed()[0])

@@ -5,7 +5,6 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -13,16 +12,16 @@ from envs.grid import (
     GRID_ACTIONS,
     Cell,
     GridCanvas,
+    GridEnv,
     Layout,
     Sprite,
-    arrow_overlay,
     paint_chest,
     paint_coin,
     paint_coins,
     paint_smiley,
     paint_sprite,
 )
-from envs.study import Overlay, StudyInfo
+from envs.study import StudyInfo
 
 MAP = """
 $...........
@@ -62,7 +61,7 @@ def _canvas(layout: Layout, cell_size: int) -> tuple[GridCanvas, Sprite]:
     return canvas, paint_sprite(paint_smiley, cell_size)
 
 
-class Gridworld(gym.Env[np.ndarray, np.int64]):
+class Gridworld(GridEnv):
     """
     ## Description
 
@@ -150,12 +149,7 @@ class Gridworld(gym.Env[np.ndarray, np.int64]):
         cell_size: int = CELL_SIZE,
         max_steps: int | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        self.render_mode = render_mode
-        self.layout = Layout.parse(layout)
-        self.cell_size = cell_size
-        self.max_steps = self.study.max_steps if max_steps is None else max_steps
+        super().__init__(render_mode, layout, cell_size, max_steps)
         self.start_cells: tuple[Cell, ...] = self.layout.cells(START)
         if not self.start_cells:
             raise ValueError(f"the layout has no start area ({START!r})")
@@ -163,7 +157,6 @@ class Gridworld(gym.Env[np.ndarray, np.int64]):
             cell: goal for marker, goal in GOALS.items() for cell in self.layout.cells(marker)
         }
         rows, cols = self.layout.shape
-        self.action_space = spaces.Discrete(len(GRID_ACTIONS))
         self.observation_space = spaces.MultiDiscrete([rows, cols])
         self.agent: Cell = self.start_cells[0]
         self.elapsed_steps = 0
@@ -200,16 +193,16 @@ class Gridworld(gym.Env[np.ndarray, np.int64]):
         info = {"goal": goal[0] if goal is not None else None}
         return self._observation(), reward, terminated, truncated, info
 
-    def planned_overlay(self, action: int | None) -> Overlay:
-        """Four arrows around the smiley, the one of the planned ``action`` lit."""
-        return arrow_overlay(self.agent, self.cell_size, action)
+    @property
+    def position(self) -> Cell:
+        """The smiley's cell."""
+        return self.agent
 
     def render_indexed(self) -> tuple[np.ndarray, bytes]:
         """The current frame as (index image uint8, palette bytes): background plus smiley."""
         canvas, smiley = _canvas(self.layout, self.cell_size)
         return canvas.frame(((smiley, self.agent),)), canvas.palette
 
-    def render(self) -> np.ndarray:
-        """The current frame as an RGB array (rows·48, cols·48, 3)."""
-        canvas, _ = _canvas(self.layout, self.cell_size)
-        return canvas.rgb(self.render_indexed()[0])
+    def canvas(self) -> GridCanvas:
+        """The map's background and palette."""
+        return _canvas(self.layout, self.cell_size)[0]

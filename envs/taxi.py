@@ -5,7 +5,6 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
@@ -14,9 +13,9 @@ from envs.grid import (
     GRID_ACTIONS,
     Cell,
     GridCanvas,
+    GridEnv,
     Layout,
     Sprite,
-    arrow_overlay,
     neighbours,
     paint_fire,
     paint_flag,
@@ -24,7 +23,7 @@ from envs.grid import (
     paint_sprite,
     paint_taxi,
 )
-from envs.study import Overlay, StudyInfo
+from envs.study import StudyInfo
 
 MAP = """
 P..#....G
@@ -65,7 +64,7 @@ def _canvas(layout: Layout, cell_size: int) -> tuple[GridCanvas, Sprite, Sprite]
     return canvas, paint_sprite(paint_taxi, cell_size), paint_sprite(paint_passenger, cell_size)
 
 
-class Taxi(gym.Env[np.ndarray, np.int64]):
+class Taxi(GridEnv):
     """
     ## Description
 
@@ -157,12 +156,7 @@ class Taxi(gym.Env[np.ndarray, np.int64]):
         cell_size: int = CELL_SIZE,
         max_steps: int | None = None,
     ) -> None:
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}")
-        self.render_mode = render_mode
-        self.layout = Layout.parse(layout)
-        self.cell_size = cell_size
-        self.max_steps = self.study.max_steps if max_steps is None else max_steps
+        super().__init__(render_mode, layout, cell_size, max_steps)
         self.passengers: tuple[Cell, ...] = self.layout.cells(PASSENGER)
         self.goal: Cell = self.layout.cell(GOAL)
         self.fires: frozenset[Cell] = frozenset(self.layout.cells(FIRE))
@@ -170,7 +164,6 @@ class Taxi(gym.Env[np.ndarray, np.int64]):
         if not self.start_cells:
             raise ValueError("the layout leaves no start cell away from the fires and the goal")
         rows, cols = self.layout.shape
-        self.action_space = spaces.Discrete(len(GRID_ACTIONS))
         self.observation_space = spaces.MultiDiscrete([rows, cols] + [2] * len(self.passengers))
         self.taxi: Cell = self.start_cells[0]
         self.picked: list[bool] = [False] * len(self.passengers)
@@ -226,9 +219,10 @@ class Taxi(gym.Env[np.ndarray, np.int64]):
             info["success"] = delivered == len(self.passengers)
         return self._observation(), reward, terminated, truncated, info
 
-    def planned_overlay(self, action: int | None) -> Overlay:
-        """Four arrows around the taxi, the one of the planned ``action`` lit."""
-        return arrow_overlay(self.taxi, self.cell_size, action)
+    @property
+    def position(self) -> Cell:
+        """The taxi's cell."""
+        return self.taxi
 
     def render_indexed(self) -> tuple[np.ndarray, bytes]:
         """The current frame as (index image uint8, palette bytes): passengers left, then taxi."""
@@ -240,7 +234,6 @@ class Taxi(gym.Env[np.ndarray, np.int64]):
         ]
         return canvas.frame([*waiting, (taxi, self.taxi)]), canvas.palette
 
-    def render(self) -> np.ndarray:
-        """The current frame as an RGB array (rows·48, cols·48, 3)."""
-        canvas, _, _ = _canvas(self.layout, self.cell_size)
-        return canvas.rgb(self.render_indexed()[0])
+    def canvas(self) -> GridCanvas:
+        """The map's background and palette."""
+        return _canvas(self.layout, self.cell_size)[0]
