@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: serve demo test test-slow soak lint bench browser clean
+.PHONY: serve demo test test-postgres test-slow soak lint bench browser clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -24,12 +24,14 @@ $(DEV_STAMP): $(STAMP)
 	$(BIN)/pip install --quiet -e '.[dev,ray,postgres,minari]'
 	touch $@
 
-# The browser tests drive Debian's Chromium (never a downloaded browser build); the deployment
-# test validates docker-compose.yml with Debian's docker-compose.
+# Debian packages the tests drive: Chromium for the browser tests (never a downloaded browser
+# build), docker-compose to validate docker-compose.yml, nginx and openssl for the proxy test.
 browser:
-	@{ command -v chromium && command -v docker-compose; } >/dev/null || { \
+	@{ command -v chromium && command -v docker-compose && command -v openssl && \
+		PATH="$$PATH:/usr/sbin" command -v nginx; } >/dev/null || { \
 		$(SUDO) apt-get update -qq && \
-		$(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium docker-compose; }
+		$(SUDO) env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq \
+			chromium docker-compose nginx openssl; }
 
 # Creates and migrates ./coachable.db on first start and seeds the demo study.
 serve: $(STAMP)
@@ -40,6 +42,10 @@ demo: $(STAMP)
 
 test: $(DEV_STAMP) browser
 	$(BIN)/python -m pytest -q
+
+# The same suite against a throwaway PostgreSQL cluster on loopback (installs postgresql).
+test-postgres: $(DEV_STAMP) browser
+	bash scripts/postgres-test.sh
 
 # The full reproductions of the thesis's simulations (minutes each).
 test-slow: $(DEV_STAMP)

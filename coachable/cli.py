@@ -11,6 +11,7 @@ from coachable import (
     db_command,
     demo,
     envs_command,
+    evaluate_command,
     export_command,
     serve_command,
     simulate_command,
@@ -64,9 +65,16 @@ COMMANDS: list[Command] = [
     ),
     (
         "export",
-        "write a study's data as tidy CSV and JSON (coachable export STUDY --out DIR)",
+        "write a study's data as tidy CSV and JSON, or Minari datasets "
+        "(coachable export STUDY --out DIR [--minari])",
         export_command.add_arguments,
         export_command.run,
+    ),
+    (
+        "evaluate",
+        "play the pending evaluations of the learned models (coachable evaluate --study SLUG)",
+        evaluate_command.add_arguments,
+        evaluate_command.run,
     ),
 ]
 

@@ -58,7 +58,13 @@ def run(args: argparse.Namespace) -> int:
     except SchemaNotCurrent as err:
         print(f"coachable serve: {err}", file=sys.stderr)
         return 2
-    where = settings.database_url or settings.db_path.resolve()
+    from sqlalchemy.engine import make_url
+
+    where = (
+        make_url(settings.database_url).render_as_string(hide_password=True)
+        if settings.database_url
+        else settings.db_path.resolve()
+    )
     print(f"Coachable on {settings.base_url} (database: {where}, workers: {settings.workers})")
     for study in app.state.db.call(list_studies):
         if study.is_open:

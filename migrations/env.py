@@ -5,16 +5,27 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 from alembic import context
 from sqlalchemy import create_engine, pool
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from server.db.models import Base  # noqa: E402
+from server.db.models import Base, RowId, UTCDateTime  # noqa: E402
 
 config = context.config
 url = config.attributes.get("url") or config.get_main_option("sqlalchemy.url")
+
+
+def render_item(kind: str, obj: Any, _context: Any) -> str | bool:
+    """Revisions name plain SQLAlchemy types: ``UTCDateTime`` and ``RowId`` are a timezone-aware
+    ``DateTime`` and an ``Integer`` to the database (what they add happens in Python)."""
+    if kind == "type" and isinstance(obj, UTCDateTime):
+        return "sa.DateTime(timezone=True)"
+    if kind == "type" and isinstance(obj, RowId):
+        return "sa.Integer()"
+    return False
 
 
 def run_offline() -> None:
@@ -24,6 +35,7 @@ def run_offline() -> None:
         target_metadata=Base.metadata,
         literal_binds=True,
         render_as_batch=url.startswith("sqlite"),
+        render_item=render_item,
     )
     with context.begin_transaction():
         context.run_migrations()
@@ -37,6 +49,7 @@ def run_online() -> None:
             connection=connection,
             target_metadata=Base.metadata,
             render_as_batch=connection.dialect.name == "sqlite",
+            render_item=render_item,
         )
         with context.begin_transaction():
             context.run_migrations()

@@ -9,21 +9,26 @@ the step writer and the live sessions' hub; stopping it stops them in reverse or
 from __future__ import annotations
 
 import gc
+import json
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
-from fastapi import FastAPI, WebSocket
+from fastapi import FastAPI, Request, Response, WebSocket
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
 
 from server.admin.routes import router as admin_router
 from server.db.engine import Database
 from server.db.migrate import prepare
+from server.evaluation.worker import EvaluationWorker
 from server.live.clock import ServerClock
 from server.live.connection import live_endpoint
 from server.live.hub import LiveHub
 from server.live.workers import WorkerPool
 from server.live.writer import StepWriter
 from server.participants.routes import router as participants_router
+from server.security import SecurityMiddleware
 from server.settings import Settings
 from server.studies.routes import router as studies_router
 from server.studies.service import seed_demo
@@ -41,11 +46,18 @@ def freeze_heap() -> None:
     gc.freeze()
 
 
+async def validation_error(request: Request, err: RequestValidationError) -> Response:
+    """422 with the problems, ASCII-escaped: FastAPI's own answer quotes the input back and
+    fails to encode text that is not valid Unicode (a lone surrogate in the JSON), a 500."""
+    detail = json.dumps({"detail": jsonable_encoder(err.errors())}, ensure_ascii=True)
+    return Response(detail, status_code=422, media_type="application/json")
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The app for ``settings``; raises ``SchemaNotCurrent`` if the database needs upgrading."""
     settings = settings or Settings()
     revision = prepare(settings.url, settings.embedded)
-    db = Database(settings.url)
+    db = Database(settings.url, settings.db_busy_timeout_s, settings.db_retries)
     if settings.seed_demo:
         db.call(seed_demo)
 
@@ -56,6 +68,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         writer = StepWriter(db, settings.writer_interval)
         writer.start()
         app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock)
+        app.state.evaluations = EvaluationWorker(db)
+        await app.state.evaluations.start()
         freeze_heap()
         try:
             yield
@@ -63,9 +77,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await app.state.hub.close()
             await writer.close()
             await pool.close()
+            await app.state.evaluations.close()
             db.close()
 
     app = FastAPI(title="Coachable", version="0.1.0", lifespan=lifespan)
+    app.add_exception_handler(RequestValidationError, validation_error)
     app.state.settings = settings
     app.state.db = db
     app.state.clock = ServerClock()
@@ -84,4 +100,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await live_endpoint(websocket, websocket.app.state.hub)
 
     mount_web(app)
+    app.add_middleware(SecurityMiddleware, settings=settings)
     return app

@@ -21,6 +21,10 @@ class Settings(BaseSettings):
     """Another database (e.g. PostgreSQL); None uses the embedded SQLite file ``db_path``."""
     db_path: Path = Path("coachable.db")
     """The embedded default: a SQLite file, created and migrated on first start."""
+    db_busy_timeout_s: float = Field(default=10.0, gt=0)
+    """Seconds SQLite waits for a lock another process holds before a write fails as busy."""
+    db_retries: int = Field(default=2, ge=0)
+    """Times a transaction rolled back by a lock or a conflict is run again (with backoff)."""
     host: str = "127.0.0.1"
     port: int = 8000
     public_url: str | None = None
@@ -41,7 +45,21 @@ class Settings(BaseSettings):
     hello_timeout: float = Field(default=10.0, gt=0)
     """Seconds a new WebSocket has to send its hello."""
     ws_max_size: int = 65536
-    """Largest message a browser may send, in bytes."""
+    """Largest message a browser may send, in bytes (larger: the socket is closed with 1009)."""
+    ws_event_rate: float = Field(default=30.0, gt=0)
+    """Events (feedback, advice, veto, reset, finish) per second a page may send, sustained.
+    A person presses a few keys a second at most and the page ignores a held key's repeats, so
+    only a script or a broken page goes faster; its excess events are refused (``rate_limited``)."""
+    ws_event_burst: int = Field(default=60, ge=1)
+    """Events a page may send at once before the sustained rate applies (the bucket's size)."""
+    ws_abuse_limit: int = Field(default=120, ge=1)
+    """Refused messages a page may pile up (they drain at ``ws_event_rate`` per second) before
+    its socket is closed with 1008, "too many refused messages": a flood costs the server no
+    more than this many answers per connection."""
+    ws_time_tolerance: float = Field(default=1.0, ge=0)
+    """Seconds by which an event's or a paint's time, mapped onto the server's clock, may lie
+    after its arrival or before its frame was sent (the clock estimate's error) before it is
+    refused as ``bad_time``."""
     seed_demo: bool = True
     """Create the demo study when the database holds no study."""
     behind_tls: bool = False

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hashlib
-import secrets
 from collections import deque
 from dataclasses import dataclass
 
@@ -13,6 +12,7 @@ from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from server.db.models import AdminAccount, AdminSession
+from server.security import new_token
 
 HASHER = PasswordHasher()
 MIN_PASSWORD = 10
@@ -66,12 +66,12 @@ def token_hash(token: str) -> str:
 
 def open_session(session: Session, account_id: int, now: float, lifetime_s: float) -> str:
     """Start a dashboard session; returns the cookie value."""
-    token = secrets.token_urlsafe(32)
+    token = new_token()
     session.add(
         AdminSession(
             admin_id=account_id,
             token_hash=token_hash(token),
-            csrf_token=secrets.token_urlsafe(32),
+            csrf_token=new_token(),
             expires_at=now + lifetime_s,
         )
     )

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import hmac
-import secrets
 from typing import Annotated
 
 from fastapi import APIRouter, Form, HTTPException, Request
@@ -13,6 +12,7 @@ from server.admin.accounts import check_password, close_session, open_session
 from server.admin.deps import COOKIE, CurrentAdmin, LimiterDep, now
 from server.admin.templates import page
 from server.deps import DbDep, SettingsDep
+from server.security import new_token
 
 LOGIN_CSRF = "coachable_login_csrf"
 """The double-submit cookie of the login form (there is no session yet to hold a token)."""
@@ -26,10 +26,10 @@ def client_address(request: Request) -> str:
 
 
 @router.get("/admin/login", include_in_schema=False)
-async def login_form(settings: SettingsDep, error: str | None = None) -> Response:
+async def login_form(settings: SettingsDep) -> Response:
     """The login form, with a fresh double-submit CSRF token."""
-    token = secrets.token_urlsafe(32)
-    response = page("login.html", csrf_token=token, error=error)
+    token = new_token()
+    response = page("login.html", csrf_token=token)
     response.set_cookie(
         LOGIN_CSRF, token, httponly=True, samesite="lax", secure=settings.behind_tls, path="/admin"
     )

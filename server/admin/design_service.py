@@ -2,21 +2,13 @@
 
 from __future__ import annotations
 
-from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from server.admin.design import spec_of_study
-from server.db.models import Participant, Study
+from server.db.models import Study
+from server.participants.service import participant_count
 from server.studies.service import create_study, get_study
 from server.studies.spec import StudySpec
-
-
-def participant_count(session: Session, study: Study) -> int:
-    """How many participants joined ``study``."""
-    count = session.scalar(
-        select(func.count(Participant.id)).where(Participant.study_id == study.id)
-    )
-    return int(count or 0)
 
 
 def found(session: Session, slug: str) -> Study:

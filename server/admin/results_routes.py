@@ -4,14 +4,17 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query
-from fastapi.responses import Response
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import RedirectResponse, Response
+from sqlalchemy.orm import Session
 
 from server.admin.deps import CurrentAdmin
 from server.admin.templates import page
 from server.analysis.charts import CHARTS
+from server.analysis.data import study_by_slug
 from server.analysis.results import results_for_slug
 from server.deps import DbDep, SettingsDep
+from server.evaluation.queue import retry_failed, study_progress
 
 router = APIRouter(tags=["admin"])
 
@@ -76,3 +79,35 @@ async def chart(
         raise HTTPException(404, f"no chart called {name!r}; known: {', '.join(CHARTS)}")
     found = await results(db, settings, slug, level, None)
     return Response(CHARTS[name](found), media_type="image/svg+xml")
+
+
+def progress_for_slug(session: Session, slug: str) -> dict[str, Any] | None:
+    """``study_progress`` of the study ``slug``; None if there is none."""
+    study = study_by_slug(session, slug)
+    return None if study is None else study_progress(session, study.id)
+
+
+def retry_for_slug(session: Session, slug: str) -> int | None:
+    """Queue the study's failed evaluations again; how many (None: no such study)."""
+    study = study_by_slug(session, slug)
+    return None if study is None else retry_failed(session, study.id)
+
+
+@router.get("/api/admin/studies/{slug}/evaluations")
+async def api_evaluations(slug: str, admin: CurrentAdmin, db: DbDep) -> dict[str, Any]:
+    """How far the study's evaluations are: rows per status, episodes played, failures."""
+    found = await db.run(progress_for_slug, slug)
+    if found is None:
+        raise HTTPException(404, f"no study called {slug!r}")
+    return found
+
+
+@router.post("/admin/studies/{slug}/evaluations/retry", include_in_schema=False)
+async def retry(slug: str, request: Request, admin: CurrentAdmin, db: DbDep) -> Response:
+    """Queue the failed evaluations again and go back to the results."""
+    if await db.run(retry_for_slug, slug) is None:
+        raise HTTPException(404, f"no study called {slug!r}")
+    worker = getattr(request.app.state, "evaluations", None)
+    if worker is not None:
+        worker.wake()
+    return RedirectResponse(f"/admin/studies/{slug}/results", status_code=303)

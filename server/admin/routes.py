@@ -9,7 +9,14 @@ from fastapi.responses import Response
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from server.admin import auth_routes, design_routes, export_routes, results_routes
+from server.admin import (
+    auth_routes,
+    design_routes,
+    export_routes,
+    monitor_routes,
+    replay_routes,
+    results_routes,
+)
 from server.admin.deps import CurrentAdmin
 from server.admin.templates import page
 from server.db.models import Participant
@@ -21,6 +28,8 @@ router.include_router(auth_routes.router)
 router.include_router(results_routes.router)
 router.include_router(export_routes.router)
 router.include_router(design_routes.router)
+router.include_router(monitor_routes.router)
+router.include_router(replay_routes.router)
 
 overview = APIRouter(tags=["admin"])
 

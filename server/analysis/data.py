@@ -42,8 +42,13 @@ class RunRecord:
     duration_s: float | None = None
     evaluation: list[float] | None = None
     """The returns of the finished evaluation of the learned model, if there is one."""
-    evaluation_success: list[bool] | None = None
+    evaluation_success: list[bool | None] | None = None
+    """Per evaluation episode: success, None for an env that does not tell."""
     evaluation_pending: bool = False
+    evaluation_status: str | None = None
+    """The status of the run's latest evaluation; None: never queued."""
+    evaluation_model: str | None = None
+    """The model the evaluation plays: ``q`` or ``fused``."""
 
     @property
     def finished_early(self) -> bool:
@@ -111,9 +116,14 @@ def load_runs(session: Session, study: Study) -> list[RunRecord]:
         evaluation = session.scalar(
             select(Evaluation).where(Evaluation.run_id == run.id).order_by(Evaluation.id.desc())
         )
+        if evaluation is not None:
+            record.evaluation_status = evaluation.status
+            record.evaluation_model = evaluation.model
         if evaluation is not None and evaluation.status == "done" and evaluation.returns:
             record.evaluation = [float(r) for r in evaluation.returns]
-            record.evaluation_success = [bool(s) for s in evaluation.successes]
+            record.evaluation_success = [
+                None if s is None else bool(s) for s in evaluation.successes
+            ]
         elif evaluation is not None and evaluation.status in ("pending", "running"):
             record.evaluation_pending = True
         records.append(record)

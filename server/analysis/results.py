@@ -18,6 +18,7 @@ from server.analysis.stats import (
     paired_wilcoxon,
 )
 from server.db.models import Condition, Study
+from server.evaluation.queue import study_progress
 
 
 def curve_returns(record: RunRecord, episodes: int) -> list[float] | None:
@@ -81,9 +82,11 @@ def condition_results(
         "evaluation": {
             "runs": len(evaluated),
             "pending": sum(r.evaluation_pending for r in records),
+            "failed": sum(r.evaluation_status == "failed" for r in records),
+            "models": sorted({r.evaluation_model for r in records if r.evaluation_model}),
             "mean_return": mean_or_none([x for r in evaluated for x in r.evaluation or []]),
             "success_rate": mean_or_none(
-                [float(s) for r in evaluated for s in r.evaluation_success or []]
+                [float(s) for r in evaluated for s in r.evaluation_success or [] if s is not None]
             ),
             "returns": [r.evaluation for r in evaluated],
         },
@@ -101,7 +104,8 @@ def between_conditions(
     """Wilcoxon tests per pair of conditions, runs paired by participant and try (5.3.1).
 
     Training return: the run's cumulative reward over the curve's episodes (filled as there);
-    interactions: every accepted interaction of the run.
+    interactions: every accepted interaction of the run; evaluation return: the mean return of
+    the run's learned model in its evaluation (pairs where both runs were evaluated).
     """
     by_key = {(r.participant_id, r.number, r.condition): r for r in records}
     tests = []
@@ -121,7 +125,16 @@ def between_conditions(
             (sum(ra.interactions_per_episode()), sum(rb.interactions_per_episode()))
             for ra, rb in pairs
         ]
-        for metric, values in (("training_return", returns), ("interactions", interactions)):
+        evaluations = [
+            (float(np.mean(ra.evaluation)), float(np.mean(rb.evaluation)))
+            for ra, rb in pairs
+            if ra.evaluation and rb.evaluation
+        ]
+        for metric, values in (
+            ("training_return", returns),
+            ("interactions", interactions),
+            ("evaluation_return", evaluations),
+        ):
             test = paired_wilcoxon([float(x) for x, _ in values], [float(y) for _, y in values])
             tests.append({"a": a.name, "b": b.name, "metric": metric, **test_dict(test, alpha)})
     return tests
@@ -181,6 +194,11 @@ def study_results(session: Session, study: Study, level: float, alpha: float) ->
         "confidence_level": level,
         "significance_level": alpha,
         "participants": len({r.participant_id for r in records}),
+        "evaluation_settings": {
+            "episodes": study.evaluation_episodes,
+            "model": study.evaluation_model,
+        },
+        "evaluations": study_progress(session, study.id),
         "conditions": per_condition,
         "between_conditions": between_conditions(conditions, records, alpha),
         "first_vs_last": first_vs_last(conditions, records, alpha),

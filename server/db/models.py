@@ -14,12 +14,14 @@ from sqlalchemy import (
     JSON,
     Boolean,
     DateTime,
+    Dialect,
     Double,
     ForeignKey,
     Integer,
     LargeBinary,
     String,
     Text,
+    TypeDecorator,
     UniqueConstraint,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
@@ -30,14 +32,58 @@ def utcnow() -> datetime:
     return datetime.now(UTC)
 
 
+class UTCDateTime(TypeDecorator[datetime]):
+    """A wall-clock time that every database gives back as the same instant, in UTC.
+
+    SQLite keeps no time zone: it would store an aware time's local digits and return them
+    naive. PostgreSQL keeps the instant but returns it in the session's time zone. So times go
+    in as UTC and come out tagged (SQLite) or converted (PostgreSQL) to UTC; a naive time is
+    taken to be UTC already.
+    """
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None or value.tzinfo is None:
+            return value
+        return value.astimezone(UTC)
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+class RowId(TypeDecorator[int]):
+    """A row's id, or a reference to one: an integer the database hands out from 1 upwards.
+
+    An id from outside (a URL, a form) may be any integer, but the column holds 32 bits on
+    PostgreSQL and 64 on SQLite; beyond that the query fails (PostgreSQL: "integer out of
+    range", SQLite: ``OverflowError``) instead of finding nothing. No row has such an id, so it
+    is clamped into the column's range, whose ends no row reaches either: a lookup finds
+    nothing, as for any other missing id, and a comparison keeps its sense.
+    """
+
+    impl = Integer
+    cache_ok = True
+
+    def process_bind_param(self, value: int | None, dialect: Dialect) -> int | None:
+        if not isinstance(value, int):
+            return value
+        bound = 2**63 if dialect.name == "sqlite" else 2**31
+        return min(max(value, -bound), bound - 1)
+
+
 class Base(DeclarativeBase):
     """The declarative base of every table."""
 
     type_annotation_map = {
         dict[str, Any]: JSON,
         list[Any]: JSON,
-        datetime: DateTime(timezone=True),
+        datetime: UTCDateTime,
         float: Double,
+        int: RowId,
     }
 
 
@@ -165,7 +211,8 @@ class TrainingRun(Base):
     config: Mapped[dict[str, Any]] = mapped_column()
     """The agent's complete configuration (``resolve_config``), as it was trained."""
     status: Mapped[str] = mapped_column(String(16), default="running")
-    """``running``, ``completed`` or ``finished_early`` (the participant ended it)."""
+    """``running``, ``completed``, ``finished_early`` (the participant ended it) or
+    ``interrupted`` (its session failed; the next visit resumes it from its last checkpoint)."""
     episodes_done: Mapped[int] = mapped_column(Integer, default=0)
     started_at: Mapped[datetime] = mapped_column(default=utcnow)
     ended_at: Mapped[datetime | None] = mapped_column(nullable=True)

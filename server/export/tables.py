@@ -25,6 +25,7 @@ from server.db.models import (
     Study,
     TrainingRun,
 )
+from server.evaluation.queue import FIRST_SEED
 
 Row = dict[str, Any]
 SECRET = {"token"}
@@ -62,6 +63,23 @@ def answer_rows(responses: list[Row]) -> list[Row]:
     return tidy
 
 
+def evaluation_episode_rows(evaluations: list[Row]) -> list[Row]:
+    """One row per evaluation episode played (the tidy form of the evaluations' returns)."""
+    return [
+        {
+            "evaluation_id": e["id"],
+            "run_id": e["run_id"],
+            "model": e["model"],
+            "episode": i + 1,
+            "seed": FIRST_SEED + i,
+            "return": ret,
+            "success": success,
+        }
+        for e in evaluations
+        for i, (ret, success) in enumerate(zip(e["returns"], e["successes"], strict=False))
+    ]
+
+
 def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
     """Every table of the study's data, filtered to the study, as lists of rows."""
     participants = select(Participant.id).where(Participant.study_id == study.id)
@@ -72,6 +90,7 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
         QuestionnaireResponse,
         lambda q: q.where(QuestionnaireResponse.participant_id.in_(participants)),
     )
+    evaluations = rows(session, Evaluation, lambda q: q.where(Evaluation.run_id.in_(runs)))
     return {
         "studies": rows(session, Study, lambda q: q.where(Study.id == study.id)),
         "conditions": rows(session, Condition, lambda q: q.where(Condition.study_id == study.id)),
@@ -84,7 +103,8 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
         "episodes": rows(session, Episode, lambda q: q.where(Episode.run_id.in_(runs))),
         "steps": rows(session, Step, lambda q: q.where(Step.episode_id.in_(episodes))),
         "interactions": rows(session, Interaction, lambda q: q.where(Interaction.run_id.in_(runs))),
-        "evaluations": rows(session, Evaluation, lambda q: q.where(Evaluation.run_id.in_(runs))),
+        "evaluations": evaluations,
+        "evaluation_episodes": evaluation_episode_rows(evaluations),
     }
 
 

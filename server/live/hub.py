@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 
 from server.db.engine import Database
 from server.live.clock import ServerClock
@@ -14,6 +15,8 @@ from server.live.store import LiveParticipant
 from server.live.workers import WorkerPool
 from server.live.writer import StepWriter
 from server.settings import Settings
+
+log = logging.getLogger(__name__)
 
 
 class LiveHub:
@@ -63,11 +66,27 @@ class LiveHub:
         if self.sessions.get(session.participant.id) is session:
             del self.sessions[session.participant.id]
 
-    async def close(self) -> None:
-        """Stop every session (their runs resume from checkpoints after a restart)."""
-        tasks = [s.task for s in self.sessions.values() if s.task is not None]
+    async def close(self, settle: float = 5.0) -> None:
+        """Stop every session (their runs resume from checkpoints after a restart).
+
+        A session stopped while its worker executes a step still queues the step's row, and
+        events already taken are committed and acknowledged (``settle`` seconds at most):
+        what was executed is stored before the writer's last flush.
+        """
+        sessions = list(self.sessions.values())
+        tasks = [s.task for s in sessions if s.task is not None]
         for task in tasks:
             task.cancel()
         for task in tasks:
             with contextlib.suppress(asyncio.CancelledError, Exception):
                 await task
+        events = {t for s in sessions for t in s.events_in_flight}
+        if events:
+            _, pending = await asyncio.wait(events, timeout=settle)
+            for task in pending:
+                task.cancel()
+            if pending:
+                log.error(
+                    "%d events were still waiting to be stored when the server stopped",
+                    len(pending),
+                )

@@ -16,11 +16,20 @@ from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, Val
 
 PROTOCOL_VERSION = 1
 
-BrowserTime = Annotated[FiniteFloat, Field(ge=0)]
+MAX_SAFE_INTEGER = 2**53 - 1
+"""The largest integer a page's JavaScript holds exactly (``Number.MAX_SAFE_INTEGER``)."""
+BROWSER_TIME_MAX = 1e14
+"""Milliseconds since the epoch no browser clock reaches (the year 5138): larger times are
+refused, so clock arithmetic on them cannot overflow."""
+
+BrowserTime = Annotated[FiniteFloat, Field(ge=0, le=BROWSER_TIME_MAX)]
 """Milliseconds since the Unix epoch on the browser's clock."""
-EventId = Annotated[str, Field(min_length=1, max_length=64)]
+PRINTABLE = r"^[!-~]+$"
+"""Printable ASCII without spaces: what tokens and event ids are made of (never a NUL, which
+PostgreSQL refuses in text)."""
+EventId = Annotated[str, Field(min_length=1, max_length=64, pattern=PRINTABLE)]
 """The browser's id of an interaction event, unique within a run."""
-Seq = Annotated[int, Field(ge=0)]
+Seq = Annotated[int, Field(ge=0, le=MAX_SAFE_INTEGER)]
 
 
 class _Message(BaseModel):
@@ -34,7 +43,7 @@ class Hello(_Message):
     """The first message of a page: who it is. ``resume`` after a reconnect, with the last frame."""
 
     type: Literal["hello"]
-    token: Annotated[str, Field(min_length=16, max_length=128)]
+    token: Annotated[str, Field(min_length=16, max_length=128, pattern=PRINTABLE)]
     resume: bool = False
     last_seq: Seq | None = None
 
@@ -70,7 +79,7 @@ class Advice(_Message):
 
     type: Literal["advice"]
     id: EventId
-    action: Annotated[int, Field(ge=0)]
+    action: Annotated[int, Field(ge=0, le=MAX_SAFE_INTEGER)]
     t: BrowserTime
     frame: Seq | None = None
 
@@ -101,6 +110,8 @@ class Finish(_Message):
 AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Reset | Finish
 BrowserMessage = Annotated[AnyBrowserMessage, Field(discriminator="type")]
 InteractionMessage = Feedback | Advice | Veto
+EventMessage = Feedback | Advice | Veto | Reset | Finish
+"""What a participant does (a key press or a click): counted against the event rate limit."""
 BROWSER_TYPES = ("hello", "pong", "shown", "feedback", "advice", "veto", "reset", "finish")
 
 _browser = TypeAdapter(BrowserMessage)
@@ -115,27 +126,40 @@ class ProtocolError(ValueError):
         self.message = message
 
 
+def _quoted(value: Any, limit: int = 40) -> str:
+    """``value`` as the error message quotes it: its repr, cut to ``limit`` characters, so a
+    refusal never echoes a large payload back."""
+    try:
+        text = repr(value)
+    except RecursionError:
+        text = "<nested too deeply>"
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
 def parse_browser_message(text: str) -> AnyBrowserMessage:
     """A browser message from its JSON text; ProtocolError says what is wrong with it."""
     try:
         data = json.loads(text)
-    except (json.JSONDecodeError, RecursionError):
+    except (ValueError, RecursionError):
+        # ValueError covers syntax errors and integers longer than Python converts (4300
+        # digits); RecursionError, nesting deeper than the parser goes.
         raise ProtocolError("bad_json", "the message is not valid JSON") from None
     if not isinstance(data, dict):
         raise ProtocolError("bad_message", "a message must be a JSON object with a 'type'")
     kind = data.get("type")
-    if kind not in BROWSER_TYPES:
+    if not isinstance(kind, str) or kind not in BROWSER_TYPES:
         known = ", ".join(BROWSER_TYPES)
         raise ProtocolError(
-            "unknown_type", f"unknown message type {kind!r}; expected one of {known}"
+            "unknown_type", f"unknown message type {_quoted(kind)}; expected one of {known}"
         )
     if kind == "feedback" and type(data.get("value")) is bool:
         raise ProtocolError("bad_message", "feedback: value must be the number 1 or -1")
     try:
         return _browser.validate_python(data)
     except ValidationError as err:
-        first = err.errors()[0]
+        first = err.errors(include_input=False, include_url=False)[0]
         where = ".".join(str(p) for p in first["loc"][1:]) or "message"
+        where = where if len(where) <= 40 else _quoted(where)
         raise ProtocolError("bad_message", f"{kind}: {where}: {first['msg']}") from None
 
 

@@ -74,6 +74,21 @@ class Screen:
             starts.append((frame.step, t_server))
         return starts
 
+    def unseen(self, seq: int | None) -> list[int]:
+        """Steps the page could not have had on screen when it showed frame ``seq``.
+
+        The first frames sent after ``seq`` (any frame when ``seq`` is None) that are not
+        reported painted yet: the page reports a paint before any event it stamps later, so an
+        event's credit must not reach them, whatever their predicted time on screen.
+        """
+        steps = []
+        for frame in reversed(self.frames.values()):  # newest first
+            if seq is not None and frame.seq <= seq:
+                break
+            if frame.first and frame.t_shown is None and not frame.dropped:
+                steps.append(frame.step)
+        return steps[::-1]
+
     def first_frame(self, step: int) -> FrameRecord | None:
         """The first frame of ``step``."""
         return self._first.get(step)

@@ -21,6 +21,7 @@ from collections import deque
 from typing import TYPE_CHECKING, Any
 
 from envs import study_info
+from server.db.engine import StorageError
 from server.live import store
 from server.live.agent_host import HostSpec
 from server.live.protocol import (
@@ -55,6 +56,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 RELOAD = "the training stopped because of a server error; reload the page to resume"
+WORKER_FAILED = (
+    "the process that ran your training stopped unexpectedly; reload the page to resume "
+    "from the last finished episode"
+)
 
 ACK_WAIT = 1.0
 """Seconds an episode's end waits for the page to report its last frames."""
@@ -75,6 +80,29 @@ def refusal_code(reason: str | None) -> str:
 def episode_kinds(condition: store.LiveCondition) -> tuple[str, ...]:
     """The kinds an ``Episode`` takes besides the veto, which it adds from ``veto`` itself."""
     return tuple(k for k in condition.kinds if k != "veto")
+
+
+VIEWER_QUEUE = 32
+"""Messages a researcher's live view may lag behind before its oldest ones are dropped."""
+
+
+class Viewer:
+    """A researcher's read-only live view of a session: a bounded queue of what the page gets.
+
+    The session hands each message over with ``put_nowait``; a viewer that reads too slowly
+    loses its oldest messages (counted in ``dropped``), so it can never hold the session up.
+    """
+
+    def __init__(self, size: int = VIEWER_QUEUE) -> None:
+        self.queue: asyncio.Queue[str | bytes] = asyncio.Queue(maxsize=size)
+        self.dropped = 0
+
+    def offer(self, data: str | bytes) -> None:
+        """Queue ``data`` at once, dropping the oldest message if the queue is full."""
+        if self.queue.full():
+            self.queue.get_nowait()
+            self.dropped += 1
+        self.queue.put_nowait(data)
 
 
 class EpisodeState:
@@ -98,6 +126,12 @@ class EpisodeState:
 
 class LiveSession:
     """The live training of one participant in one condition."""
+
+    viewers: frozenset[Viewer] = frozenset()
+    """The researchers' live views; replaced, never changed in place, so a send iterates a
+    snapshot while views come and go."""
+    _last_frame: bytes | None = None
+    """The frame message sent last, for a live view that starts between two frames."""
 
     def __init__(self, hub: LiveHub, participant: store.LiveParticipant) -> None:
         self.hub = hub
@@ -213,6 +247,7 @@ class LiveSession:
             self.connection.post(message)
 
     async def _send(self, message: Any) -> None:
+        self._mirror(message)
         if self.connected:
             await self.connection.send(message)
 
@@ -233,16 +268,49 @@ class LiveSession:
             await self._send(TrainingEnd(page=page))
         except WorkerError as err:
             log.error("session %s lost its worker: %s", self.key, err)
-            await self._send(ErrorMessage(code="worker_failed", message=RELOAD))
+            await self._stopped("worker_failed", WORKER_FAILED)
+        except StorageError as err:
+            log.error("session %s could not store its training: %s", self.key, err)
+            await self._stopped(err.code, f"{err.message}; {RELOAD}", tell_first=True)
         except Exception:
             log.exception("session %s failed", self.key)
-            await self._send(ErrorMessage(code="server_error", message=RELOAD))
+            await self._stopped("server_error", RELOAD)
         finally:
             self.hub.pool.release(self.key)
             self.hub.forget(self)
 
+    async def _stopped(self, code: str, message: str, tell_first: bool = False) -> None:
+        """The session cannot go on: its run is marked interrupted and the page is told why
+        (first, when the database is the trouble and marking the run may take long)."""
+        if tell_first:
+            await self._send(ErrorMessage(code=code, message=message))
+        if self.plan is not None:
+            try:
+                await self.hub.db.run(store.interrupt_run, self.plan.run_id, self.hub.clock.now())
+            except Exception:
+                log.exception("session %s: its run could not be marked interrupted", self.key)
+        if not tell_first:
+            await self._send(ErrorMessage(code=code, message=message))
+
+    @property
+    def events_in_flight(self) -> set[asyncio.Task[Any]]:
+        """The tasks still committing (then acknowledging) events the page sent."""
+        return self._tasks
+
     def _call(self, op: str, **kwargs: Any) -> asyncio.Future[Any]:
         return self.worker.call(op, self.key, **kwargs)
+
+    async def _executed(self, ep: EpisodeState, request: asyncio.Future[Any]) -> dict[str, Any]:
+        """The worker's answer to a step it executes; the step's row is queued even if the
+        session is stopped while the worker answers, so no executed step goes unrecorded."""
+        try:
+            result = await asyncio.shield(request)
+        except asyncio.CancelledError:
+            with contextlib.suppress(WorkerError):
+                self._queue_step(ep, (await request)["step"])
+            raise
+        self._queue_step(ep, result["step"])
+        return result
 
     async def _play_run(self, plan: store.RunPlan) -> None:
         c = self.condition
@@ -359,10 +427,15 @@ class LiveSession:
                 await self._send_frame(ep, frame, first=False, due=t)
                 continue
             t = clock.now()
-            result = await self._call(
-                "advance", shown=self._take_credit_starts(), t=t, t_show=t + self._display_latency()
+            result = await self._executed(
+                ep,
+                self._call(
+                    "advance",
+                    shown=self._take_credit_starts(),
+                    t=t,
+                    t_show=t + self._display_latency(),
+                ),
             )
-            self._queue_step(ep, result["step"])
             if "end" in result:
                 ep.running = False
                 end = result["end"]
@@ -422,9 +495,36 @@ class LiveSession:
         ep.screen.sent_frame(self.seq, frame["step"], first, t)
         if first:
             ep.due[frame["step"]] = due
+        data = self._last_frame = encode_frame(header, frame["png"])
+        self._mirror(data)
         if self.connected:
-            await self.connection.send_bytes(encode_frame(header, frame["png"]))
+            await self.connection.send_bytes(data)
         return t
+
+    # -- researchers watching ----------------------------------------------------------------------
+
+    def add_viewer(self, size: int = VIEWER_QUEUE) -> Viewer:
+        """A read-only live view: the condition, the current phase and frame, then what follows."""
+        viewer = Viewer(size)
+        viewer.offer(self.welcome(resumed=self.task is not None).model_dump_json())
+        for message in self._resent:
+            viewer.offer(message.model_dump_json())
+        if self.episode is not None and self._last_frame is not None:
+            viewer.offer(self._last_frame)
+        self.viewers = self.viewers | {viewer}
+        return viewer
+
+    def remove_viewer(self, viewer: Viewer) -> None:
+        """The live view went away."""
+        self.viewers = self.viewers - {viewer}
+
+    def _mirror(self, message: Any) -> None:
+        """Hand a message the page is sent (a model, or frame bytes) to every live view."""
+        if not self.viewers:
+            return
+        data = message if isinstance(message, bytes) else message.model_dump_json()
+        for viewer in self.viewers:
+            viewer.offer(data)
 
     def _queue_step(self, ep: EpisodeState, step: dict[str, Any]) -> None:
         index = step["index"]
@@ -537,25 +637,48 @@ class LiveSession:
         elif isinstance(message, Shown):
             self._on_shown(message, received, conn)
         elif isinstance(message, Reset | Finish):
-            self._on_control(message)
+            self._on_control(message, received, conn)
         elif isinstance(message, Hello):
-            conn.post(ErrorMessage(code="bad_message", message="hello was sent already"))
+            again = ErrorMessage(code="bad_message", message="hello was sent already")
+            conn.refuse(again, received)
         else:
             self._on_interaction(message, received, conn)
+
+    def _time_refusal(
+        self, what: str, t_server: float, sent: float | None, received: float, ref: str | None
+    ) -> ErrorMessage | None:
+        """``bad_time`` if ``what`` happened, by the page's clock mapped onto the server's,
+        after it arrived or before the frame it names was ``sent`` (give or take the clock
+        estimate's error, ``ws_time_tolerance``); None if its time is possible."""
+        slack = self.hub.settings.ws_time_tolerance
+        if t_server > received + slack:
+            off, when = t_server - received, "after it arrived"
+        elif sent is not None and t_server < sent - slack:
+            off, when = sent - t_server, "before its frame was sent"
+        else:
+            return None
+        return ErrorMessage(
+            code="bad_time", ref=ref, message=f"{what} is stamped {off:.3f} s {when}"
+        )
 
     def _on_shown(self, message: Shown, received: float, conn: Connection) -> None:
         ep = self.episode
         if message.seq > self.seq:
-            conn.post(
-                ErrorMessage(code="unknown_frame", message=f"frame {message.seq} was never sent")
+            conn.refuse(
+                ErrorMessage(code="unknown_frame", message=f"frame {message.seq} was never sent"),
+                received,
             )
             return
         if ep is None or message.seq not in ep.screen.frames:
             return  # a late report of an earlier episode's frame
         t_browser = message.t / 1000.0
         t_shown, _ = conn.to_server(t_browser, received)
-        starts = ep.screen.painted(message.seq, t_shown, t_browser)
         frame = ep.screen.frames[message.seq]
+        refusal = self._time_refusal("the paint", t_shown, frame.t_sent, received, None)
+        if refusal is not None:
+            conn.refuse(refusal, received)
+            return
+        starts = ep.screen.painted(message.seq, t_shown, t_browser)
         if frame.t_shown is not None:
             self._latency.append(frame.t_shown - frame.t_sent)
         for step, t in starts:
@@ -566,20 +689,22 @@ class LiveSession:
         if ep.screen.all_reported:
             self._all_reported.set()
 
-    def _on_control(self, message: Reset | Finish) -> None:
+    def _on_control(self, message: Reset | Finish, received: float, conn: Connection) -> None:
         c, ep = self.condition, self.episode
         familiarization = self.plan is not None and self.plan.kind == "familiarization"
         if isinstance(message, Reset) and not c.resettable:
-            self._post(ErrorMessage(code="not_allowed", message="this condition has no reset"))
+            refusal = ErrorMessage(code="not_allowed", message="this condition has no reset")
         elif isinstance(message, Finish) and not (c.stoppable or familiarization):
-            self._post(
-                ErrorMessage(code="not_allowed", message="this condition cannot be finished early")
+            refusal = ErrorMessage(
+                code="not_allowed", message="this condition cannot be finished early"
             )
         elif ep is None or not ep.running:
-            self._post(ErrorMessage(code="not_running", message="no episode is running"))
+            refusal = ErrorMessage(code="not_running", message="no episode is running")
         else:
             self._command = "reset" if isinstance(message, Reset) else "finish"
             self._wake.set()
+            return
+        conn.refuse(refusal, received)
 
     def _on_interaction(
         self, message: InteractionMessage, received: float, conn: Connection
@@ -587,29 +712,40 @@ class LiveSession:
         c, ref = self.condition, message.id
         if message.type not in c.kinds:
             takes = " and ".join(c.kinds)
-            conn.post(
+            conn.refuse(
                 ErrorMessage(
                     code="wrong_kind",
                     ref=ref,
                     message=f"this condition takes {takes}, not {message.type}",
-                )
+                ),
+                received,
             )
             return
         if message.type == "advice" and message.action >= len(self.info.actions):
             names = ", ".join(f"{i} ({a.name})" for i, a in enumerate(self.info.actions))
-            conn.post(
+            conn.refuse(
                 ErrorMessage(
                     code="bad_action",
                     ref=ref,
                     message=f"action {message.action} does not exist; the actions are {names}",
-                )
+                ),
+                received,
             )
             return
         if message.id in self._seen:
-            conn.post(
+            conn.refuse(
                 ErrorMessage(
                     code="duplicate", ref=ref, message=f"event {message.id!r} was received before"
-                )
+                ),
+                received,
+            )
+            return
+        if message.frame is not None and message.frame > self.seq:
+            conn.refuse(
+                ErrorMessage(
+                    code="unknown_frame", ref=ref, message=f"frame {message.frame} was never sent"
+                ),
+                received,
             )
             return
         ep = self._episode_of(message.frame)
@@ -619,11 +755,18 @@ class LiveSession:
                 if message.frame is None
                 else ("stale_frame", f"frame {message.frame} is not of a recent episode")
             )
-            conn.post(ErrorMessage(code=code, message=text, ref=ref))
+            conn.refuse(ErrorMessage(code=code, message=text, ref=ref), received)
             return
-        self._seen.add(message.id)
         t_browser = message.t / 1000.0
         t_server, offset = conn.to_server(t_browser, received)
+        frames = ep.screen.frames
+        named = message.frame if message.frame is not None else next(iter(frames), None)
+        sent = None if named is None else frames[named].t_sent
+        refusal = self._time_refusal(f"the {message.type}", t_server, sent, received, ref)
+        if refusal is not None:
+            conn.refuse(refusal, received)
+            return
+        self._seen.add(message.id)
         if message.frame is not None:
             step = ep.screen.frames[message.frame].step
         else:
@@ -647,9 +790,11 @@ class LiveSession:
         }
         if ep is self.episode and ep.running:
             # Sent now, without awaiting: the worker sees events and steps in arrival order.
+            # Steps not yet painted when the key was pressed start no earlier than the press.
+            unseen = [(k, t_server) for k in ep.screen.unseen(message.frame)]
             future = self._call(
                 "interact",
-                shown=self._take_credit_starts(),
+                shown=self._take_credit_starts() + unseen,
                 kind=message.type,
                 time=t_server,
                 step=step,
@@ -704,7 +849,7 @@ class LiveSession:
             credited=[list(p) for p in result["credited"]],
             planned_after=result["planned"],
         )
-        await self.hub.db.run(store.add_interaction, row)
+        await self._store_event(row, conn)
         if result["accepted"]:
             await conn.send(
                 Ack(
@@ -724,3 +869,26 @@ class LiveSession:
                     ref=row["client_id"],
                 )
             )
+
+    async def _store_event(self, row: dict[str, Any], conn: Connection) -> None:
+        """Commit an event's row. The worker has taken the event, so it is never dropped: while
+        the database refuses, the page is told once and the row is tried again every writer
+        interval; the acknowledgement follows the commit."""
+        told = False
+        while True:
+            try:
+                await self.hub.db.run(store.add_interaction, row)
+                return
+            except StorageError as err:
+                if not told:
+                    told = True
+                    log.error("%s: event %r not stored yet: %s", self.key, row["client_id"], err)
+                    await conn.send(
+                        ErrorMessage(
+                            code=err.code,
+                            ref=row["client_id"],
+                            message=f"{err.message}; the event is kept and acknowledged once "
+                            "it is stored",
+                        )
+                    )
+            await asyncio.sleep(self.hub.settings.writer_interval)

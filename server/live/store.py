@@ -27,6 +27,7 @@ from server.db.models import (
     TrainingRun,
     utcnow,
 )
+from server.evaluation.queue import queue_evaluation
 from server.participants.service import advance, current_page, participant_by_token
 from server.studies.service import condition_kinds
 
@@ -149,12 +150,17 @@ def _new_run(
     return RunPlan(run.id, kind, number, run.seed, episodes, 0, 0, None)
 
 
+RESUMABLE = ("running", "interrupted")
+"""Run statuses the next hello resumes: the session is gone (a restart, a failure)."""
+
+
 def _resume_run(session: Session, run: TrainingRun, condition: LiveCondition) -> RunPlan:
     session.execute(
         update(Episode)
         .where(Episode.run_id == run.id, Episode.outcome.is_(None))
         .values(outcome="interrupted", t_ended=Episode.t_started)
     )
+    run.status = "running"
     started = session.scalar(
         select(Episode.index).where(Episode.run_id == run.id).order_by(Episode.index.desc())
     )
@@ -194,7 +200,7 @@ def next_run(session: Session, participant_id: int, condition: LiveCondition) ->
             .order_by(TrainingRun.id)
         )
     )
-    running = [r for r in runs if r.status == "running"]
+    running = [r for r in runs if r.status in RESUMABLE]
     if running:
         return _resume_run(session, running[-1], condition)
     if condition.familiarization and not any(r.kind == "familiarization" for r in runs):
@@ -239,11 +245,31 @@ def save_checkpoint(
 
 
 def end_run(session: Session, run_id: int, status: str, values: dict[str, Any]) -> None:
-    """Close a run: ``completed`` or ``finished_early``."""
+    """Close a run: ``completed`` or ``finished_early``.
+
+    A training run that saved its end checkpoint gets its evaluation queued in the same
+    transaction, so no run can end without one.
+    """
     session.execute(
         update(TrainingRun)
         .where(TrainingRun.id == run_id)
         .values(status=status, ended_at=utcnow(), **values)
+    )
+    queue_evaluation(session, run_id)
+
+
+def interrupt_run(session: Session, run_id: int, t: float) -> None:
+    """The session stopped with an error: its episode is ``interrupted`` at ``t`` and the run
+    ``interrupted`` until the next hello resumes it from its last checkpoint."""
+    session.execute(
+        update(Episode)
+        .where(Episode.run_id == run_id, Episode.outcome.is_(None))
+        .values(outcome="interrupted", t_ended=t)
+    )
+    session.execute(
+        update(TrainingRun)
+        .where(TrainingRun.id == run_id, TrainingRun.status == "running")
+        .values(status="interrupted")
     )
 
 

@@ -14,13 +14,16 @@ from __future__ import annotations
 import asyncio
 import gc
 import itertools
+import logging
 import multiprocessing
 import pickle
 import signal
 import socket
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any
+
+log = logging.getLogger(__name__)
 
 _HEADER = struct.Struct(">I")
 _OPS = {"start", "interact", "advance", "reshow", "abort", "save"}
@@ -93,13 +96,19 @@ def worker_main(sock: socket.socket) -> None:
 class Worker:
     """One worker process and the futures of its outstanding requests."""
 
-    def __init__(self, index: int) -> None:
+    def __init__(self, index: int, on_exit: Callable[[Worker], None] | None = None) -> None:
         self.index = index
+        self.on_exit = on_exit
+        """Called once if the process stops while in service (not when closed)."""
         self.sessions: set[str] = set()
         self.alive = False
+        self.process: multiprocessing.process.BaseProcess | None = None
+        self._closing = False
         self._ids: Iterator[int] = itertools.count(1)
         self._pending: dict[int, asyncio.Future[Any]] = {}
         self._ready: asyncio.Future[Any] | None = None
+        self._writer: asyncio.StreamWriter | None = None
+        self._reading: asyncio.Task[None] | None = None
 
     async def start(self, context: multiprocessing.context.BaseContext) -> None:
         """Spawn the process and wait until it has imported everything."""
@@ -119,7 +128,7 @@ class Worker:
     @property
     def pid(self) -> int | None:
         """The worker's process id."""
-        return self.process.pid
+        return None if self.process is None else self.process.pid
 
     def call(self, op: str, key: str, **kwargs: Any) -> asyncio.Future[Any]:
         """Send a request now; the future resolves with its result (or WorkerError)."""
@@ -148,56 +157,116 @@ class Worker:
         except (asyncio.IncompleteReadError, ConnectionError):
             pass
         finally:
-            self.alive = False
+            in_service, self.alive = self.alive, False
             for future in self._pending.values():
                 if not future.done():
-                    future.set_exception(WorkerError(f"worker {self.index} stopped"))
+                    future.set_exception(
+                        WorkerError(f"worker process {self.index} (pid {self.pid}) stopped")
+                    )
             self._pending.clear()
+            if in_service and not self._closing and self.on_exit is not None:
+                self.on_exit(self)
 
     async def close(self) -> None:
         """Close the socket (the worker then exits) and reap the process."""
+        self._closing = True
         self.alive = False
-        self._writer.close()
-        await asyncio.to_thread(self.process.join, 5.0)
-        if self.process.is_alive():
-            self.process.terminate()
+        if self._writer is not None:
+            self._writer.close()
+        if self.process is not None and self.process.pid is not None:
             await asyncio.to_thread(self.process.join, 5.0)
-        self._reading.cancel()
+            if self.process.is_alive():
+                self.process.terminate()
+                await asyncio.to_thread(self.process.join, 5.0)
+        if self._reading is not None:
+            self._reading.cancel()
 
 
 class WorkerPool:
-    """A fixed number of worker processes; each session is placed on the least busy one."""
+    """A fixed number of worker processes; each session is placed on the least busy one.
+
+    A worker that dies (a crash, the kernel's OOM killer) fails only the sessions placed on it;
+    a replacement process starts at once in its slot, and their pages resume on reload.
+    """
 
     def __init__(self, size: int) -> None:
         if size < 1:
             raise ValueError(f"a worker pool needs at least one worker, got {size}")
         self.size = size
         self.workers: list[Worker] = []
+        self.replaced = 0
+        """Workers started in place of one that died."""
         self._context = multiprocessing.get_context("spawn")
         self._placement: dict[str, Worker] = {}
+        self._replacing: dict[int, asyncio.Task[None]] = {}
+        self._closing = False
+
+    def _new(self, index: int) -> Worker:
+        return Worker(index, on_exit=self._lost)
 
     async def start(self) -> None:
         """Start every worker (they import in parallel)."""
-        self.workers = [Worker(i) for i in range(self.size)]
+        self.workers = [self._new(i) for i in range(self.size)]
         await asyncio.gather(*(w.start(self._context) for w in self.workers))
 
-    async def _replace_dead(self) -> None:
-        for i, worker in enumerate(self.workers):
-            if not worker.alive:
-                fresh = Worker(worker.index)
-                await fresh.start(self._context)
-                self.workers[i] = fresh
+    def _lost(self, worker: Worker) -> None:
+        if self._closing:
+            return
+        log.error(
+            "worker process %d (pid %s) stopped; its %d sessions end",
+            worker.index,
+            worker.pid,
+            len(worker.sessions),
+        )
+        self._replacement(worker.index)
+
+    def _replacement(self, index: int) -> asyncio.Task[None]:
+        """The task that puts a fresh worker in slot ``index`` (one at a time per slot)."""
+        task = self._replacing.get(index)
+        if task is None or task.done():
+            task = asyncio.create_task(self._replace(index), name=f"worker-{index}-replace")
+            self._replacing[index] = task
+        return task
+
+    async def _replace(self, index: int) -> None:
+        dead = self.workers[index]
+        if dead.alive:
+            return
+        await dead.close()  # reap the process
+        fresh = self._new(index)
+        try:
+            await fresh.start(self._context)
+        except Exception:
+            log.exception("a replacement for worker process %d did not start", index)
+            await fresh.close()
+            return
+        if self._closing:
+            await fresh.close()
+            return
+        self.workers[index] = fresh
+        self.replaced += 1
+        log.info("worker process %d replaced (pid %s)", index, fresh.pid)
 
     async def assign(self, key: str) -> Worker:
         """The worker that hosts session ``key`` from now on."""
-        if key in self._placement and self._placement[key].alive:
-            return self._placement[key]
-        if not all(w.alive for w in self.workers):
-            await self._replace_dead()
-        worker = min((w for w in self.workers if w.alive), key=lambda w: len(w.sessions))
+        placed = self._placement.get(key)
+        if placed is not None and placed.alive:
+            return placed
+        if placed is not None:
+            placed.sessions.discard(key)
+        if not any(w.alive for w in self.workers):
+            await asyncio.gather(*(self._replacement(w.index) for w in self.workers))
+        alive = [w for w in self.workers if w.alive]
+        if not alive:
+            raise WorkerError("no worker process is running")
+        worker = min(alive, key=lambda w: len(w.sessions))
         worker.sessions.add(key)
         self._placement[key] = worker
         return worker
+
+    def worker_of(self, key: str) -> Worker | None:
+        """The worker session ``key`` was placed on, if any."""
+        return self._placement.get(key)
 
     def release(self, key: str) -> None:
         """Session ``key`` is over; its worker forgets it."""
@@ -214,5 +283,10 @@ class WorkerPool:
         return [w.pid for w in self.workers if w.pid is not None]
 
     async def close(self) -> None:
-        """Stop every worker."""
+        """Stop every worker (and any replacement still starting)."""
+        self._closing = True
+        replacing = [t for t in self._replacing.values() if not t.done()]
+        for task in replacing:
+            task.cancel()
+        await asyncio.gather(*replacing, return_exceptions=True)
         await asyncio.gather(*(w.close() for w in self.workers), return_exceptions=True)

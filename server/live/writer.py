@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 from typing import Any
 
@@ -36,7 +37,12 @@ def _write(session: Session, rows: list[dict[str, Any]], shown: list[dict[str, A
 
 
 class StepWriter:
-    """Queues step rows and painted times; a background task writes them in batches."""
+    """Queues step rows and painted times; a background task writes them in batches.
+
+    A queued row leaves the queue only when its batch is committed: a batch that fails goes
+    back and is written with the next one (every ``interval`` seconds while the failure lasts),
+    and a batch whose caller is cancelled (the server stopping) is still carried out.
+    """
 
     def __init__(self, db: Database, interval: float = 1.0) -> None:
         self.db = db
@@ -44,9 +50,17 @@ class StepWriter:
         self._rows: dict[tuple[int, int], dict[str, Any]] = {}
         self._shown: list[dict[str, Any]] = []
         self._lock = asyncio.Lock()
+        self._stop = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
         self.rows_written = 0
         self.batches = 0
+        self.failures = 0
+        """Batches that failed in a row (0 once one is committed)."""
+
+    @property
+    def queued(self) -> int:
+        """Step rows waiting to be written."""
+        return len(self._rows)
 
     def add(self, row: dict[str, Any]) -> None:
         """Queue one step row (``episode_id`` and ``index`` identify it)."""
@@ -63,39 +77,68 @@ class StepWriter:
             )
 
     async def flush(self) -> None:
-        """Write everything queued so far; returns when it is committed."""
+        """Write everything queued so far; returns when it is committed (or raises, the rows
+        queued again)."""
         async with self._lock:
             rows, self._rows = list(self._rows.values()), {}
             shown, self._shown = self._shown, []
             if not rows and not shown:
                 return
+            write = asyncio.ensure_future(self.db.run(_write, rows, shown))
+            write.add_done_callback(functools.partial(self._settle, rows, shown))
             try:
-                await self.db.run(_write, rows, shown)
-            except Exception:
-                # Keep the rows for the next attempt rather than lose them.
-                for row in rows:
-                    self._rows.setdefault((row["episode_id"], row["index"]), row)
-                self._shown[:0] = shown
+                await asyncio.shield(write)
+            except asyncio.CancelledError:
+                # The caller stops, the write goes on; the lock is held until it has ended so
+                # that the next flush finds its rows committed or back in the queue.
+                await asyncio.wait([write])
                 raise
-            self.rows_written += len(rows)
-            self.batches += 1
+
+    def _settle(
+        self, rows: list[dict[str, Any]], shown: list[dict[str, Any]], write: asyncio.Task[None]
+    ) -> None:
+        error = None if write.cancelled() else write.exception()
+        if write.cancelled() or error is not None:
+            # Back in front of what was queued meanwhile, so the rows keep their order.
+            self._rows = {(r["episode_id"], r["index"]): r for r in rows} | self._rows
+            self._shown[:0] = shown
+            self.failures += 1
+            if self.failures == 1:
+                log.error(
+                    "writing %d step rows failed (%s); they stay queued, retried every %.1f s",
+                    len(self._rows),
+                    error or "cancelled",
+                    self.interval,
+                )
+            return
+        if self.failures:
+            log.warning("step rows written again after %d failed attempts", self.failures)
+        self.failures = 0
+        self.rows_written += len(rows)
+        self.batches += 1
 
     async def _loop(self) -> None:
-        while True:
-            await asyncio.sleep(self.interval)
-            try:
+        while not self._stop.is_set():
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(self._stop.wait(), self.interval)
+            with contextlib.suppress(Exception):  # reported by _settle; the rows wait
                 await self.flush()
-            except Exception:
-                log.exception("writing steps failed; retrying in %.1f s", self.interval)
 
     def start(self) -> None:
         """Start the periodic batch writes."""
+        self._stop.clear()
         self._task = asyncio.create_task(self._loop(), name="step-writer")
 
-    async def close(self) -> None:
-        """Stop the periodic writes and write what is left."""
+    async def close(self, attempts: int = 3) -> None:
+        """Stop the periodic writes and write what is left (``attempts`` tries at most)."""
+        self._stop.set()
         if self._task is not None:
-            self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError):
                 await self._task
-        await self.flush()
+        for attempt in range(attempts):
+            with contextlib.suppress(Exception):  # reported by _settle
+                await self.flush()
+                return
+            if attempt + 1 < attempts:
+                await asyncio.sleep(self.interval)
+        log.error("%d step rows could not be written before stopping", self.queued)

@@ -4,6 +4,11 @@ Consent, demographics, then for each condition in the participant's order its in
 the live training (familiarization and runs) and the impression question, then the final
 questions (when there is more than one condition to compare) and the end. A reload shows the
 page at ``Participant.progress``, so a participant can neither skip nor repeat a page.
+
+The consent page ends with the anonymous ID code: once the consent is stored the same page
+shows the code, until the participant confirms having noted it (``service.confirm_code``).
+The code is thus no page of its own, and the API, which hands out the code when a participant
+joins, goes from the consent straight to the demographics.
 """
 
 from __future__ import annotations

@@ -5,16 +5,21 @@ reload or a return through the same link always lands on the same page. The brow
 participant's token in a cookie scoped to the study link; forms post back to the server, which
 checks the answers against the page's questionnaire and moves the participant on once: a second
 submission of the same page only finds the participant already further and is sent there.
+
+A study may bring its own consent text, its own forms (``Study.questionnaires``), a cap on its
+participants, a completion code and a redirect for the end; without them the pages show the
+thesis's texts and forms.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, quote
 
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -29,8 +34,12 @@ from server.i18n import default_catalog, negotiate
 from server.participants.flow import Page
 from server.participants.service import (
     PageError,
+    code_due,
+    confirm_code,
     create_participant,
     current_page,
+    give_consent,
+    is_full,
     participant_by_token,
     participant_pages,
     submit_page,
@@ -38,8 +47,9 @@ from server.participants.service import (
 from server.studies.service import condition_kinds, get_study
 
 TEMPLATES = Path(__file__).resolve().parents[2] / "web" / "templates"
-CODE_SEEN = "seen"
-"""Value of the cookie that records that the ID code page was confirmed."""
+REDIRECT_DELAY_S = 5
+"""Seconds the thank-you page stays before it sends the participant to the study's redirect."""
+UNAVAILABLE_STATUS = {"unknown_study": 404, "study_closed": 409, "study_full": 409}
 
 router = APIRouter(include_in_schema=False)
 _jinja = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(default=True))
@@ -48,11 +58,6 @@ _jinja = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoe
 def token_cookie(slug: str) -> str:
     """The cookie holding a participant's token for study ``slug``."""
     return f"coachable-{slug}"
-
-
-def code_cookie(slug: str) -> str:
-    """The cookie recording that the ID code was shown and confirmed."""
-    return f"coachable-{slug}-code"
 
 
 def paragraphs(message: str) -> list[str]:
@@ -83,22 +88,42 @@ class View:
 # -- what each page shows --------------------------------------------------------------------
 
 
+def study_questionnaire(study: Study, name: str) -> Form | str | None:
+    """The study's own form for questionnaire ``name``: a whole form, a template's name or None."""
+    own = (study.questionnaires or {}).get(name)
+    return Form.model_validate(own) if isinstance(own, dict) else own
+
+
 def demographics_form(study: Study) -> Form:
-    """The demographics questionnaire: ``demographics_<slug>`` if shipped, else the thesis's."""
-    own = f"demographics_{study.slug.replace('-', '_')}"
-    return load_template(own if own in templates() else "demographics")
+    """The demographics form: the study's own, a shipped ``demographics_<slug>``, the thesis's."""
+    own = study_questionnaire(study, "demographics")
+    if isinstance(own, Form):
+        return own
+    if own is None:
+        slugged = f"demographics_{study.slug.replace('-', '_')}"
+        own = slugged if slugged in templates() else "demographics"
+    return load_template(own)
 
 
-def final_form(conditions: list[Condition]) -> Form:
+def impression_form(study: Study) -> Form:
+    """The question after each condition: the study's own, else the thesis's."""
+    own = study_questionnaire(study, "impression")
+    return own if isinstance(own, Form) else load_template(own or "impression")
+
+
+def final_form(conditions: list[Condition], template: str | None = None) -> Form:
     """The final questions for these conditions, without the ones the study gives no basis for.
 
-    The env's own form where there is one (its texts name the car, the lander or the taxi);
-    the comparison of kinds only when both feedback and advice were given; a speed question per
-    kind only when that kind was given at more than one pace.
+    ``template`` (a study's choice) or else the env's own form where there is one (its texts
+    name the car, the lander or the taxi); the comparison of kinds only when both feedback and
+    advice were given; a speed question per kind only when that kind was given at more than
+    one pace.
     """
-    envs = {c.env for c in conditions}
-    name = f"final_{next(iter(envs))}" if len(envs) == 1 else "final_mountain_car"
-    form = load_template(name if name in templates() else "final_mountain_car")
+    if template is None:
+        envs = {c.env for c in conditions}
+        name = f"final_{next(iter(envs))}" if len(envs) == 1 else "final_mountain_car"
+        template = name if name in templates() else "final_mountain_car"
+    form = load_template(template)
     kinds = {c.interaction for c in conditions}
     both = "both" in kinds or {"feedback", "advice"} <= kinds
 
@@ -116,14 +141,38 @@ def final_form(conditions: list[Condition]) -> Form:
 
 
 def page_form(study: Study, participant: Participant, page: Page) -> Form | None:
-    """The questionnaire of a form page, None for pages without questions."""
+    """The questionnaire of a form page, None for pages without questions.
+
+    A study's own form replaces the default as it stands; a template it names for the final
+    questions loses the questions the study gives no basis for, as the default does.
+    """
     if page.kind == "demographics":
         return demographics_form(study)
     if page.kind == "impression":
-        return load_template("impression")
+        return impression_form(study)
     if page.kind == "final":
-        return final_form(ordered_conditions(study, participant))
+        own = study_questionnaire(study, "final")
+        if isinstance(own, Form):
+            return own
+        return final_form(ordered_conditions(study, participant), own)
     return None
+
+
+def consent_paragraphs(study: Study, lang: str) -> list[str] | None:
+    """The study's own consent text in ``lang`` as paragraphs; None: the catalog's (thesis)."""
+    if not study.consent:
+        return None
+    text = study.consent.get(lang) or next(iter(study.consent.values()))
+    return paragraphs(text)
+
+
+def redirect_target(study: Study, participant: Participant) -> str | None:
+    """The study's redirect with ``{code}`` and ``{pid}`` filled in, URL-encoded; None: none."""
+    if not study.redirect_url:
+        return None
+    return study.redirect_url.replace("{code}", quote(participant.code, safe="")).replace(
+        "{pid}", quote(participant.external_id or "", safe="")
+    )
 
 
 def ordered_conditions(study: Study, participant: Participant) -> list[Condition]:
@@ -195,6 +244,10 @@ class Visit:
     study: Study | None
     participant: Participant | None
     lang: str
+    code_due: bool = False
+    """The participant has consented and is to note the ID code."""
+    full: bool = False
+    """The study has as many participants as its cap allows."""
 
 
 def _visit(session: Session, slug: str, token: str | None, accept: str | None) -> Visit:
@@ -205,12 +258,13 @@ def _visit(session: Session, slug: str, token: str | None, accept: str | None) -
     if participant is not None and participant.study_id != study.id:
         participant = None
     if participant is not None:
-        lang = participant.language
+        visit = Visit(study, participant, participant.language, code_due(session, participant))
     else:
         available = [code for code in default_catalog().languages() if code in study.languages]
         lang = negotiate(accept, available or study.languages)
+        visit = Visit(study, None, lang, full=is_full(session, study))
     session.expunge_all()
-    return Visit(study, participant, lang)
+    return visit
 
 
 async def _load(request: Request, db: DbDep, slug: str) -> Visit:
@@ -222,10 +276,16 @@ def _redirect(slug: str) -> RedirectResponse:
     return RedirectResponse(f"/s/{slug}", status_code=303)
 
 
-def _not_found(visit: Visit, slug: str) -> HTMLResponse:
-    view = View(visit.lang, slug, "")
-    code = "study_closed" if visit.study is not None else "unknown_study"
-    return view.render("error.html", status=404, message=view.t(f"errors.{code}"))
+def unavailable(visit: Visit, slug: str, code: str) -> HTMLResponse:
+    """The page of a link that takes no one: ``unknown_study``, ``study_closed``, ``study_full``."""
+    view = View(visit.lang, slug, visit.study.name if visit.study is not None else "")
+    return view.render(
+        "error.html",
+        status=UNAVAILABLE_STATUS[code],
+        title=view.t(f"unavailable.{code}"),
+        message=view.t(f"errors.{code}"),
+        code=code,
+    )
 
 
 # -- routes ------------------------------------------------------------------------------------
@@ -233,15 +293,21 @@ def _not_found(visit: Visit, slug: str) -> HTMLResponse:
 
 @router.get("/s/{slug}", response_class=HTMLResponse)
 async def study_link(slug: str, request: Request, db: DbDep) -> Response:
-    """The study link: the language choice before joining, afterwards the current page."""
+    """The study link: the language choice before joining, afterwards the current page.
+
+    A returning participant resumes even when the study has closed or filled up since.
+    """
     visit = await _load(request, db, slug)
     study, participant = visit.study, visit.participant
-    if study is None or (participant is None and not study.is_open):
-        return _not_found(visit, slug)
+    if study is None:
+        return unavailable(visit, slug, "unknown_study")
     if participant is None:
+        if not study.is_open:
+            return unavailable(visit, slug, "study_closed")
+        if visit.full:
+            return unavailable(visit, slug, "study_full")
         return language_page(visit, slug, request.query_params.get("pid"))
-    code_seen = request.cookies.get(code_cookie(slug)) == CODE_SEEN
-    return render_page(View(visit.lang, slug, study.name), study, participant, code_seen)
+    return render_page(View(visit.lang, slug, study.name), study, participant, visit.code_due)
 
 
 def language_page(visit: Visit, slug: str, pid: str | None, error: str | None = None) -> Response:
@@ -264,11 +330,14 @@ def render_page(
     view: View,
     study: Study,
     participant: Participant,
-    code_seen: bool,
+    code_due: bool,
     answers: dict[str, Any] | None = None,
     errors: dict[str, str] | None = None,
 ) -> HTMLResponse:
-    """The participant's current page, with the answers and errors of a refused submission."""
+    """The participant's current page, with the answers and errors of a refused submission.
+
+    ``code_due``: the participant has consented and the consent page shows the ID code.
+    """
     page = current_page(participant)
     pages = participant_pages(participant)
     common = {
@@ -276,13 +345,13 @@ def render_page(
         "progress": view.t("app.progress", i=participant.progress + 1, n=len(pages)),
         "answers": answers or {},
         "errors": errors or {},
-        "status": 422 if errors else 200,
     }
-    status = common.pop("status")
-    if page.kind == "consent":
-        return view.render("consent.html", status, **common)
-    if page.kind == "demographics" and not code_seen:
+    status = 422 if errors else 200
+    if page.kind == "consent" and code_due:
         return view.render("code.html", code=participant.code, **common)
+    if page.kind == "consent":
+        own = consent_paragraphs(study, view.lang)
+        return view.render("consent.html", status, consent_text=own, **common)
     form = page_form(study, participant, page)
     if form is not None:
         return view.render(
@@ -304,18 +373,29 @@ def render_page(
             ),
             **common,
         )
-    return view.render("done.html", code=participant.code, **common)
+    return view.render(
+        "done.html",
+        id_code=participant.code,
+        completion_code=study.completion_code,
+        redirect=redirect_target(study, participant),
+        redirect_delay=REDIRECT_DELAY_S,
+        **common,
+    )
 
 
 @router.post("/s/{slug}/join")
 async def join(slug: str, request: Request, db: DbDep) -> Response:
-    """Join with the chosen language (and the recruiting platform's ``pid``); once per browser."""
+    """Join with the chosen language (and the recruiting platform's ``pid``); once per browser.
+
+    The study's cap is checked in the transaction that adds the participant, so two joins for
+    the last place cannot both get it: the other one is shown that the study is full.
+    """
     visit = await _load(request, db, slug)
     if visit.participant is not None:
         return _redirect(slug)
-    if visit.study is None or not visit.study.is_open:
-        return _not_found(visit, slug)
-    fields = parse_qs((await request.body()).decode("utf-8"))
+    if visit.study is None:
+        return unavailable(visit, slug, "unknown_study")
+    fields = form_fields(await request.body())
     language = (fields.get("language") or [""])[0]
     pid = (fields.get("pid") or [""])[0].strip()[:200] or None
 
@@ -326,6 +406,8 @@ async def join(slug: str, request: Request, db: DbDep) -> Response:
     try:
         token = await db.run(create)
     except PageError as err:
+        if err.code in UNAVAILABLE_STATUS:
+            return unavailable(visit, slug, err.code)
         return language_page(visit, slug, pid, View(visit.lang, slug, "").t(f"errors.{err.code}"))
     response = _redirect(slug)
     response.set_cookie(
@@ -339,23 +421,17 @@ async def join(slug: str, request: Request, db: DbDep) -> Response:
     return response
 
 
-@router.post("/s/{slug}/code")
-async def confirm_code(slug: str) -> Response:
-    """The participant has noted their ID code: go on to the demographics."""
-    response = _redirect(slug)
-    response.set_cookie(
-        code_cookie(slug),
-        CODE_SEEN,
-        max_age=60 * 60 * 24 * 90,
-        path=f"/s/{slug}",
-        samesite="lax",
-    )
-    return response
+def form_fields(body: bytes) -> dict[str, list[str]]:
+    """A posted form's fields; bytes that are not UTF-8 become U+FFFD and NULs are dropped
+    (no database stores them), so a broken or hostile body cannot fail the request."""
+    text = body.decode("utf-8", errors="replace")
+    fields = parse_qs(text, keep_blank_values=True)
+    return {k.replace("\x00", ""): [v.replace("\x00", "") for v in vs] for k, vs in fields.items()}
 
 
 def _form_answers(body: bytes, form: Form | None) -> dict[str, Any]:
     """The posted answers by question id: lists for ``multi`` questions, else one string."""
-    fields = parse_qs(body.decode("utf-8"), keep_blank_values=True)
+    fields = form_fields(body)
     if form is None:
         return {k: v[0] for k, v in fields.items()}
     answers: dict[str, Any] = {}
@@ -365,6 +441,26 @@ def _form_answers(body: bytes, form: Form | None) -> dict[str, Any]:
             values if question.kind == "multi" else (values[0] if values else None)
         )
     return answers
+
+
+async def _participant_step(
+    db: DbDep,
+    participant: Participant,
+    step: Callable[[Session, Participant, int], object],
+    index: int,
+) -> None:
+    """Run ``step(session, participant, index)`` on the participant's row, locked, once.
+
+    A step that no longer fits (a second submission) finds the participant further and
+    changes nothing.
+    """
+
+    def run(session: Session) -> None:
+        found = session.get(Participant, participant.id, with_for_update=True)
+        step(session, found, index)
+
+    with contextlib.suppress(PageError):
+        await db.run(run)
 
 
 @router.post("/s/{slug}/pages/{index}")
@@ -380,25 +476,32 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
     form = page_form(study, participant, page)
     raw = _form_answers(body, form)
     if page.kind == "consent":
-        if raw.get("consent") != "yes":
+        if raw.get("consent") != "yes" and not visit.code_due:
             return render_page(
                 view, study, participant, False, errors={"consent": view.t("consent.must_agree")}
             )
-        answers: dict[str, Any] = {"consent": True}
-    elif form is not None:
+        await _participant_step(db, participant, give_consent, index)
+        return _redirect(slug)
+    if form is not None:
         answers, errors = validate_answers(form, raw, visit.lang)
         if errors:
-            return render_page(view, study, participant, True, answers=raw, errors=errors)
+            return render_page(view, study, participant, False, answers=raw, errors=errors)
     elif page.kind == "instructions":
         answers = {}
     else:
         return _redirect(slug)
 
-    def store(session: Session) -> None:
-        found = session.get(Participant, participant.id, with_for_update=True)
-        submit_page(session, found, index, answers)
+    def store(session: Session, found: Participant, at: int) -> None:
+        submit_page(session, found, at, answers)
 
-    # A second submission of a page finds the participant further already: show where.
-    with contextlib.suppress(PageError):
-        await db.run(store)
+    await _participant_step(db, participant, store, index)
+    return _redirect(slug)
+
+
+@router.post("/s/{slug}/pages/{index}/code")
+async def code_noted(slug: str, index: int, request: Request, db: DbDep) -> Response:
+    """The participant has noted their ID code: the server moves them on to the demographics."""
+    visit = await _load(request, db, slug)
+    if visit.participant is not None and visit.code_due:
+        await _participant_step(db, visit.participant, confirm_code, index)
     return _redirect(slug)

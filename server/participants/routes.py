@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat
 from sqlalchemy.orm import Session
 
 from server.db.models import Participant
@@ -20,7 +20,21 @@ from server.studies.service import get_study
 
 router = APIRouter(prefix="/api", tags=["participants"])
 
-Answer = str | int | float | bool | list[str] | None
+
+def storable(text: str) -> str:
+    """Text every database keeps: PostgreSQL refuses the NUL character in text and JSON."""
+    if "\x00" in text:
+        raise ValueError("must not contain the NUL character")
+    return text
+
+
+Storable = AfterValidator(storable)
+ANSWER_LENGTH = 100_000
+"""The longest text answer a form may allow (``Question.max_length``)."""
+# Constrained strings refuse lone surrogates, which no database or JSON encoder takes.
+AnswerText = Annotated[str, Field(max_length=ANSWER_LENGTH), Storable]
+Answer = AnswerText | int | FiniteFloat | bool | list[AnswerText] | None
+"""One answer: text, a number (finite: JSON has no NaN), a choice, several choices."""
 
 
 class Join(BaseModel):
@@ -28,8 +42,8 @@ class Join(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    language: Annotated[str, Field(min_length=2, max_length=8)] = "en"
-    external_id: Annotated[str, Field(max_length=200)] | None = None
+    language: Annotated[str, Field(min_length=2, max_length=8), Storable] = "en"
+    external_id: Annotated[str, Field(max_length=200), Storable] | None = None
 
 
 class Submission(BaseModel):
@@ -37,7 +51,9 @@ class Submission(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
 
-    answers: Annotated[dict[Annotated[str, Field(max_length=100)], Answer], Field(max_length=200)]
+    answers: Annotated[
+        dict[Annotated[str, Field(max_length=100), Storable], Answer], Field(max_length=200)
+    ]
 
 
 def _join(session: Session, slug: str, join: Join) -> dict[str, Any]:

@@ -6,11 +6,12 @@ import random
 import secrets
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from server.db.models import Participant, QuestionnaireResponse, Study, utcnow
 from server.participants.flow import QUESTIONNAIRES, Page, study_flow
+from server.security import new_token
 
 CODE_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"
 """Letters and digits that cannot be mistaken for each other (no I/1, O/0)."""
@@ -66,24 +67,61 @@ def _new_code(session: Session) -> str:
             return code
 
 
-def create_participant(
-    session: Session, study: Study, language: str = "en", external_id: str | None = None
-) -> Participant:
-    """A new participant of ``study`` with a secret token, an anonymous code and an order."""
-    if not study.is_open:
-        raise PageError("study_closed", f"the study {study.slug!r} does not take participants")
-    if language not in study.languages:
-        raise PageError("bad_language", f"language {language!r} is not one of {study.languages}")
+def participant_count(session: Session, study: Study) -> int:
+    """How many participants have joined ``study``."""
     count = session.scalar(
         select(func.count(Participant.id)).where(Participant.study_id == study.id)
     )
+    return int(count or 0)
+
+
+def is_full(session: Session, study: Study) -> bool:
+    """True when the study has a participant cap and that many participants have joined."""
+    cap = study.participant_cap
+    return cap is not None and participant_count(session, study) >= cap
+
+
+def _hold_places(session: Session, study: Study) -> tuple[bool, int | None]:
+    """Lock the study's row until the transaction ends; its ``is_open`` and cap as they are now.
+
+    Two joins for the last place queue here, so the count that follows sees every earlier join
+    and the insert goes into the same transaction. A write, not ``SELECT ... FOR UPDATE`` (which
+    SQLite ignores): it takes PostgreSQL's row lock and SQLite's write lock alike.
+    """
+    session.execute(
+        update(Study)
+        .where(Study.id == study.id)
+        .values(participant_cap=Study.participant_cap)
+        .execution_options(synchronize_session=False)
+    )
+    row = session.execute(
+        select(Study.is_open, Study.participant_cap).where(Study.id == study.id)
+    ).one()
+    return bool(row.is_open), row.participant_cap
+
+
+def create_participant(
+    session: Session, study: Study, language: str = "en", external_id: str | None = None
+) -> Participant:
+    """A new participant of ``study`` with a secret token, an anonymous code and an order.
+
+    PageError ``study_closed`` or ``study_full`` when the study takes nobody (more).
+    """
+    is_open, cap = _hold_places(session, study)
+    if not is_open:
+        raise PageError("study_closed", f"the study {study.slug!r} does not take participants")
+    if language not in study.languages:
+        raise PageError("bad_language", f"language {language!r} is not one of {study.languages}")
+    count = participant_count(session, study)
+    if cap is not None and count >= cap:
+        raise PageError("study_full", f"the study {study.slug!r} has its {cap} participants")
     participant = Participant(
         study_id=study.id,
-        token=secrets.token_urlsafe(32),
+        token=new_token(),
         code=_new_code(session),
         external_id=external_id,
         language=language,
-        condition_order=assign_order(study, int(count or 0), random.Random(secrets.randbits(64))),
+        condition_order=assign_order(study, count, random.Random(secrets.randbits(64))),
         progress=0,
     )
     session.add(participant)
@@ -112,38 +150,91 @@ def condition_position(participant: Participant, page: Page) -> int | None:
     return None if page.condition is None else participant.condition_order[page.condition]
 
 
+def _current(participant: Participant, index: int) -> Page:
+    """The current page, which the page ``index`` a browser submits must be."""
+    if index != participant.progress:
+        raise PageError(
+            "wrong_page", f"page {index} is not the current page ({participant.progress})"
+        )
+    return current_page(participant)
+
+
+def answered(session: Session, participant: Participant, index: int) -> bool:
+    """True when the answers of the participant's page ``index`` are stored."""
+    found = session.scalar(
+        select(QuestionnaireResponse.id).where(
+            QuestionnaireResponse.participant_id == participant.id,
+            QuestionnaireResponse.page == index,
+        )
+    )
+    return found is not None
+
+
+def _store_answers(
+    session: Session, participant: Participant, index: int, page: Page, answers: dict[str, Any]
+) -> None:
+    condition_id = None
+    position = condition_position(participant, page)
+    if position is not None:
+        study = session.get(Study, participant.study_id)
+        condition_id = next(c.id for c in study.conditions if c.position == position)
+    session.add(
+        QuestionnaireResponse(
+            participant_id=participant.id,
+            page=index,
+            name=page.kind,
+            condition_id=condition_id,
+            answers=answers,
+        )
+    )
+
+
+def give_consent(session: Session, participant: Participant, index: int) -> None:
+    """Store the consent given on page ``index`` and stay there: the ID code is shown next.
+
+    The consent page has two screens, the information with the consent, then the anonymous ID
+    code; the stored consent tells them apart, so a reload shows the same screen (and the same
+    code) until the participant confirms the code with :func:`confirm_code`.
+    """
+    page = _current(participant, index)
+    if page.kind != "consent":
+        raise PageError("wrong_page", f"page {index} is the {page.kind} page, not the consent")
+    if not answered(session, participant, index):
+        _store_answers(session, participant, index, page, {"consent": True})
+
+
+def code_due(session: Session, participant: Participant) -> bool:
+    """True when the participant has consented and is to note their ID code."""
+    page = current_page(participant)
+    return page.kind == "consent" and answered(session, participant, participant.progress)
+
+
+def confirm_code(session: Session, participant: Participant, index: int) -> Page:
+    """The participant has noted the ID code shown after consenting on page ``index``: go on."""
+    page = _current(participant, index)
+    if page.kind != "consent" or not answered(session, participant, index):
+        raise PageError("no_consent", "the ID code comes after the participant's consent")
+    return advance(participant)
+
+
 def submit_page(
     session: Session, participant: Participant, index: int, answers: dict[str, Any]
 ) -> Page:
     """Store the answers of page ``index`` and move on; returns the next page.
 
     Only the current page can be submitted, once; the training page ends through the live
-    session, never by a form.
+    session, never by a form. Consent given on the consent page's first screen
+    (:func:`give_consent`) is kept as it is.
     """
-    page = current_page(participant)
-    if index != participant.progress:
-        raise PageError(
-            "wrong_page", f"page {index} is not the current page ({participant.progress})"
-        )
+    page = _current(participant, index)
     if page.kind in ("training", "done"):
         raise PageError("not_a_form", f"the {page.kind} page cannot be submitted")
+    if page.kind == "consent" and answered(session, participant, index):
+        return advance(participant)
     if page.kind == "consent" and answers.get("consent") is not True:
         raise PageError("no_consent", "the study needs the participant's consent to go on")
     if page.kind in QUESTIONNAIRES:
-        condition_id = None
-        position = condition_position(participant, page)
-        if position is not None:
-            study = session.get(Study, participant.study_id)
-            condition_id = next(c.id for c in study.conditions if c.position == position)
-        session.add(
-            QuestionnaireResponse(
-                participant_id=participant.id,
-                page=index,
-                name=page.kind,
-                condition_id=condition_id,
-                answers=answers,
-            )
-        )
+        _store_answers(session, participant, index, page, answers)
     return advance(participant)
 
 

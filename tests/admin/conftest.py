@@ -1,4 +1,4 @@
-"""Fixtures for the dashboard tests: an app on a temporary SQLite file, an admin, a client."""
+"""Fixtures for the dashboard tests: an app on a fresh database, an admin, a client."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ from fastapi.testclient import TestClient
 from server.admin.accounts import create_admin
 from server.app import create_app
 from server.settings import Settings
+from tests.database import database_settings
 
 USERNAME = "researcher"
 PASSWORD = "correct horse battery"
@@ -20,7 +21,7 @@ PASSWORD = "correct horse battery"
 
 def make_app(db_path: Path, **overrides: Any) -> Any:
     """The server app without its lifespan (no workers): the dashboard needs only the database."""
-    settings = Settings(db_path=db_path, seed_demo=False, workers=1, **overrides)
+    settings = Settings(**database_settings(db_path), seed_demo=False, workers=1, **overrides)
     app = create_app(settings)
     app.state.db.call(create_admin, USERNAME, PASSWORD)
     return app

@@ -11,6 +11,7 @@ from coachable.cli import main
 from server.admin.accounts import LoginLimiter, check_password
 from server.db.models import AdminAccount
 from tests.admin.conftest import PASSWORD, USERNAME, form_csrf, log_in, make_app
+from tests.database import database_arg
 from tests.server.conftest import add_study, fast_condition
 
 PUBLIC = {"/admin/login"}
@@ -143,10 +144,10 @@ def test_admin_create_command(tmp_path, monkeypatch, capsys):
 
     db = tmp_path / "cli.db"
     monkeypatch.setattr("sys.stdin", io.StringIO("a long enough password\n"))
-    assert main(["admin", "create", "alice", "--password-stdin", "--db", str(db)]) == 0
+    assert main(["admin", "create", "alice", "--password-stdin", "--db", database_arg(db)]) == 0
     assert "alice" in capsys.readouterr().out
     monkeypatch.setattr("sys.stdin", io.StringIO("short\n"))
-    assert main(["admin", "create", "bob", "--password-stdin", "--db", str(db)]) == 2
+    assert main(["admin", "create", "bob", "--password-stdin", "--db", database_arg(db)]) == 2
     assert "password: needs at least 10" in capsys.readouterr().err
     app = make_app(tmp_path / "cli.db")
     assert app.state.db.call(check_password, "alice", "a long enough password") is not None

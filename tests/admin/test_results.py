@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy import stats
-from sqlalchemy import text
+from sqlalchemy import JSON, text
 
 from server.analysis.stats import confidence_band, first_last_sums, paired_wilcoxon
+from server.db.models import Evaluation, TrainingRun
 from tests.admin.seed import EPISODES, seed_study
 
 
@@ -30,7 +31,11 @@ def run_returns(db, condition_name):
         ).all()
     )
     evaluations = dict(
-        db.call(lambda s: s.execute(text("SELECT run_id, returns FROM evaluation")).all())
+        db.call(
+            lambda s: s.execute(
+                text("SELECT run_id, returns FROM evaluation").columns(returns=JSON)
+            ).all()
+        )
     )
     runs = {}
     for participant, number, ret, run_id in rows:
@@ -38,9 +43,7 @@ def run_returns(db, condition_name):
     filled = {}
     for (participant, number, run_id), returns in runs.items():
         if len(returns) < EPISODES:
-            import json
-
-            mean = float(np.mean(json.loads(evaluations[run_id])))
+            mean = float(np.mean(evaluations[run_id]))
             returns = returns + [mean] * (EPISODES - len(returns))
         filled[(participant, number)] = returns
     return filled
@@ -167,3 +170,116 @@ def test_statistics_by_hand():
     assert first_last_sums([5, 4, 3, 2, 1]) == (9.0, 3.0)
     assert first_last_sums([5, 4, 3]) is None
     assert paired_wilcoxon([1, 2], [1, 2]).p_value is None
+
+
+def evaluate_every_run(db, successes=(True, False)):
+    """A done evaluation of every run without one: returns -150 + run id and -100 - 2 × try."""
+
+    def add(session):
+        evaluated = {e.run_id for e in session.query(Evaluation)}
+        for run in session.query(TrainingRun).order_by(TrainingRun.id):
+            if run.id not in evaluated:
+                session.add(
+                    Evaluation(
+                        run_id=run.id,
+                        model="fused",
+                        episodes=2,
+                        status="done",
+                        returns=[-150.0 + run.id, -100.0 - 2 * run.number],
+                        successes=list(successes),
+                    )
+                )
+
+    db.call(add)
+
+
+def test_final_behaviour_is_tested_on_each_runs_evaluation_mean(app, seeded):
+    db = app.state.db
+    evaluate_every_run(db)
+    means = dict(
+        db.call(
+            lambda s: s.execute(
+                text(
+                    "SELECT r.participant_id || '-' || r.number || '-' || c.name, v.returns "
+                    "FROM evaluation v JOIN training_run r ON r.id = v.run_id "
+                    "JOIN condition c ON c.id = r.condition_id"
+                ).columns(returns=JSON)
+            ).all()
+        )
+    )
+    keys = sorted({k.rsplit("-", 1)[0] for k in means})
+    advice = [float(np.mean(means[f"{k}-Advice"])) for k in keys]
+    tamer = [float(np.mean(means[f"{k}-TAMER"])) for k in keys]
+    expected = stats.wilcoxon(advice, tamer)
+    result = seeded.get("/api/admin/studies/results/results").json()
+    test = next(t for t in result["between_conditions"] if t["metric"] == "evaluation_return")
+    assert test["n"] == 15
+    assert test["p_value"] == pytest.approx(expected.pvalue, abs=1e-12)
+    assert test["mean_x"] == pytest.approx(np.mean(advice))
+    # The early TAMER run's evaluation (-115, 3 of 4 successes) is among the 15 others.
+    tamer_evaluation = result["conditions"][1]["evaluation"]
+    assert tamer_evaluation["success_rate"] == pytest.approx((14 * 1 + 3) / (14 * 2 + 4))
+    assert tamer_evaluation["models"] == ["fused", "q"], "the seed's evaluation is of Q"
+
+
+def test_an_env_without_success_gives_no_success_rate(app, seeded):
+    app.state.db.call(lambda s: s.execute(text("DELETE FROM evaluation")))
+    evaluate_every_run(app.state.db, successes=(None, None))
+    result = seeded.get("/api/admin/studies/results/results").json()
+    assert [c["evaluation"]["success_rate"] for c in result["conditions"]] == [None, None]
+    assert [c["evaluation"]["runs"] for c in result["conditions"]] == [15, 15]
+
+
+def test_evaluation_progress_on_the_page_and_a_retry_of_the_failed(app, seeded):
+    db = app.state.db
+
+    def queue(session):
+        runs = session.query(TrainingRun).order_by(TrainingRun.id).limit(4).all()
+        for run, (status, returns) in zip(
+            runs,
+            [
+                ("pending", []),
+                ("running", [1.0, 2.0, 3.0]),
+                ("failed", [4.0]),
+                ("done", [5.0] * 10),
+            ],
+            strict=True,
+        ):
+            session.add(
+                Evaluation(
+                    run_id=run.id,
+                    episodes=10,
+                    status=status,
+                    returns=returns,
+                    successes=[True] * len(returns),
+                    error="the evaluation process stopped" if status == "failed" else None,
+                )
+            )
+
+    db.call(queue)
+    progress = seeded.get("/api/admin/studies/results/evaluations").json()
+    # The seed's own evaluation (done, 4 episodes) counts too.
+    assert {k: progress[k] for k in ("pending", "running", "done", "failed", "total")} == {
+        "pending": 1,
+        "running": 1,
+        "done": 2,
+        "failed": 1,
+        "total": 5,
+    }
+    assert (progress["episodes_done"], progress["episodes_total"]) == (3 + 1 + 10 + 4, 44)
+    assert not progress["finished"]
+    assert seeded.get("/api/admin/studies/results/results").json()["evaluations"] == progress
+    page = seeded.get("/admin/studies/results/results").text
+    assert '<progress id="evaluation-progress" value="18" max="44">' in page
+    assert 'data-pending="1" data-running="1" data-done="2" data-failed="1"' in page
+    assert "the evaluation process stopped" in page
+    assert seeded.get("/api/admin/studies/missing/evaluations").status_code == 404
+    retried = seeded.post(
+        "/admin/studies/results/evaluations/retry",
+        data={"csrf_token": seeded.csrf},
+        follow_redirects=False,
+    )
+    assert retried.status_code == 303
+    assert retried.headers["location"] == "/admin/studies/results/results"
+    after = seeded.get("/api/admin/studies/results/evaluations").json()
+    assert (after["pending"], after["failed"], after["failures"]) == (2, 0, [])

@@ -1,7 +1,9 @@
-"""Fixtures for the server tests: a real SQLite file, uvicorn on loopback, participants."""
+"""Fixtures for the server tests: a real database (``tests.database``), uvicorn on loopback,
+participants."""
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 import time
@@ -18,6 +20,7 @@ from server.app import create_app
 from server.settings import Settings
 from server.studies.service import create_study
 from server.studies.spec import ConditionSpec, StudySpec
+from tests.database import database_settings
 
 
 @dataclass
@@ -52,8 +55,14 @@ class LiveServer:
 
 
 def start_server(db_path: Path, **overrides: Any) -> LiveServer:
-    """uvicorn with a fresh app on a free loopback port, in a background thread."""
-    settings = Settings(db_path=db_path, seed_demo=False, workers=2, grace_period=3.0, **overrides)
+    """uvicorn with a fresh app on a free loopback port, in a background thread.
+
+    ``db_path`` names the database: the SQLite file, or on a PostgreSQL run the database made
+    for it (``tests.database``); a second server on the same path finds the first one's data.
+    """
+    settings = Settings(
+        **database_settings(db_path), seed_demo=False, workers=2, grace_period=3.0, **overrides
+    )
     app = create_app(settings)
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
@@ -98,15 +107,27 @@ def fast_condition(**fields: Any) -> ConditionSpec:
     return ConditionSpec(**{**base, **fields})
 
 
-def add_study(db: Any, slug: str, *conditions: ConditionSpec) -> None:
-    """Store a study with ``conditions`` in fixed order."""
-    spec = StudySpec(slug=slug, name=slug, condition_order="fixed", conditions=list(conditions))
+def add_study(db: Any, slug: str, *conditions: ConditionSpec, evaluation_episodes: int = 0) -> None:
+    """Store a study with ``conditions`` in fixed order; its runs are not evaluated unless
+    ``evaluation_episodes`` says so (the evaluation tests ask for it)."""
+    spec = StudySpec(
+        slug=slug,
+        name=slug,
+        condition_order="fixed",
+        conditions=list(conditions),
+        evaluation={"episodes": evaluation_episodes},
+    )
     db.call(create_study, spec)
 
 
-def join_training(base_url: str, slug: str) -> str:
-    """A new participant of ``slug``, moved on to the first training page; their token."""
-    with httpx.Client(base_url=base_url, timeout=30) as client:
+def join_training(base_url: str, slug: str, client: httpx.Client | None = None) -> str:
+    """A new participant of ``slug``, moved on to the first training page; their token.
+
+    ``client`` (one that keeps a browser's cookies, say) makes the requests if given.
+    """
+    with contextlib.ExitStack() as stack:
+        if client is None:
+            client = stack.enter_context(httpx.Client(base_url=base_url, timeout=30))
         r = client.post(f"/api/studies/{slug}/participants", json={"language": "en"})
         r.raise_for_status()
         token = r.json()["token"]

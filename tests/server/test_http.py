@@ -11,11 +11,14 @@ import pytest
 from server.app import create_app
 from server.participants.service import CODE_ALPHABET
 from server.settings import Settings
+from tests.database import database_settings
 
 
 @pytest.fixture
 def app(tmp_path):
-    return create_app(Settings(db_path=tmp_path / "coachable.db", port=8123))
+    made = create_app(Settings(**database_settings(tmp_path / "coachable.db"), port=8123))
+    yield made
+    made.state.db.close()
 
 
 def call(app, method: str, url: str, **kwargs) -> httpx.Response:

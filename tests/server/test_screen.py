@@ -40,3 +40,21 @@ def test_closing_counts_unreported_frames_as_dropped():
     assert not screen.all_reported
     assert screen.close() == 2
     assert (screen.shown, screen.dropped) == (1, 2)
+
+
+def test_steps_not_painted_when_an_event_was_stamped_are_unseen():
+    screen = Screen()
+    for seq, (step, first) in enumerate(
+        [(0, True), (1, True), (1, False), (2, True), (3, True)], 1
+    ):
+        screen.sent_frame(seq, step, first, t=seq * 0.1)
+    screen.painted(1, 0.15, 10.15)
+    screen.painted(2, 0.25, 10.25)
+    # Pressed while frame 2 (step 1) was on screen: steps 2 and 3 were not yet painted.
+    assert screen.unseen(2) == [2, 3]
+    # Frame 4 (step 2) painted later: when the page showed frame 4, only step 3 was unseen.
+    screen.painted(4, 0.45, 10.45)
+    assert screen.unseen(4) == [3]
+    assert screen.unseen(2) == [3]  # painted frames have a measured start of their own
+    # No frame named: every first frame not reported painted.
+    assert screen.unseen(None) == [3]

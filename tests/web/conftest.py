@@ -23,7 +23,7 @@ CHROMIUM_ARGS = [
 
 @pytest.fixture(scope="module")
 def web_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    """One study server with a temporary SQLite file for the module."""
+    """One study server with a fresh database for the module."""
     running = start_server(tmp_path_factory.mktemp("web") / "coachable.db")
     yield running
     running.stop()

@@ -8,7 +8,6 @@ the participant did, and every page is saved as a screenshot under ``artifacts/s
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -22,13 +21,11 @@ from server.db.models import (
     Study,
     TrainingRun,
 )
-from server.forms.schema import load_template, localize
 from server.i18n import t
 from tests.server.conftest import add_study, fast_condition
+from tests.web.browsing import TIMEOUT, Flow, fill_choices, form_title, new_tab
 
-SHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
 SLUG = "web-flow"
-TIMEOUT = 20_000  # ms Playwright waits for anything on a page
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +40,7 @@ def study(web_server: Any) -> str:
             # message between episodes stays up long enough to be seen.
             step_wait_ms=100,
             familiarization=True,
-            countdown_s=2.0,
+            countdown_s=3.0,
         ),
         fast_condition(
             name="Taxi feedback",
@@ -51,44 +48,14 @@ def study(web_server: Any) -> str:
             algorithm="tamer",
             interaction="feedback",
             hyperparameters={},
-            step_wait_ms=500,
+            # Slow enough that a veto reaches the server before its step is done, on a
+            # busy machine too.
+            step_wait_ms=1000,
             countdown_s=0.5,
             interaction_limit="env",
         ),
     )
     return SLUG
-
-
-class Flow:
-    """One participant's browser tab, with a screenshot of each page it passes."""
-
-    def __init__(self, page: Any, lang: str) -> None:
-        self.page = page
-        self.lang = lang
-        self.shots = 0
-
-    def shot(self, name: str) -> None:
-        self.shots += 1
-        self.page.screenshot(path=str(SHOTS / f"{self.lang}-{self.shots:02d}-{name}.png"))
-
-    def heading(self, text: str) -> None:
-        self.page.locator("h1").filter(has_text=text).wait_for(timeout=TIMEOUT)
-
-    def submit(self) -> None:
-        self.page.locator("main form button[type=submit]").last.click()
-        self.page.wait_for_load_state()
-
-    def hud(self, testid: str, text: str) -> None:
-        self.page.get_by_test_id(testid).filter(has_text=text).wait_for(timeout=TIMEOUT)
-
-
-def form_title(name: str, lang: str) -> str:
-    return localize(load_template(name), lang)["title"]
-
-
-def fill_choices(page: Any, choices: dict[str, str]) -> None:
-    for name, value in choices.items():
-        page.locator(f'input[name="{name}"][value="{value}"]').check()
 
 
 def train_mountain_car(flow: Flow) -> None:
@@ -97,12 +64,12 @@ def train_mountain_car(flow: Flow) -> None:
         timeout=TIMEOUT
     )
     page.get_by_test_id("advise-right").wait_for(timeout=TIMEOUT)
-    page.wait_for_function("document.getElementById('message').hidden", timeout=TIMEOUT)
+    flow.episode_running()
     page.keyboard.press("ArrowRight")
     flow.shot("familiarization")
     page.get_by_test_id("finish").click()  # "End trying out"
     flow.hud("hud-episode", t(lang, "training.episode", i=1, n=2))
-    page.wait_for_function("document.getElementById('message').hidden", timeout=TIMEOUT)
+    flow.episode_running()
     page.keyboard.press("ArrowLeft")
     page.keyboard.press("ArrowRight")
     page.get_by_test_id("advise-right").click()
@@ -112,14 +79,14 @@ def train_mountain_car(flow: Flow) -> None:
     flow.shot("training-advice")
     page.reload()  # in the middle of episode 1: the episode goes on
     flow.hud("hud-episode", t(lang, "training.episode", i=1, n=2))
-    page.wait_for_function("document.getElementById('message').hidden", timeout=TIMEOUT)
+    flow.episode_running()
     page.keyboard.press("ArrowRight")
     page.get_by_test_id("advise-none").click()
     page.get_by_test_id("reset").click()
     page.get_by_text(t(lang, "training.episode_over")).wait_for(timeout=TIMEOUT)
     flow.shot("training-between-episodes")
     flow.hud("hud-episode", t(lang, "training.episode", i=2, n=2))
-    page.wait_for_function("document.getElementById('message').hidden", timeout=TIMEOUT)
+    flow.episode_running()
     page.keyboard.press("ArrowLeft")
     page.once("dialog", lambda dialog: dialog.accept())
     page.get_by_test_id("finish").click()  # finish the run early
@@ -135,7 +102,7 @@ def t_action(lang: str, name: str) -> str:
 def train_taxi(flow: Flow) -> None:
     page, lang = flow.page, flow.lang
     flow.hud("hud-episode", t(lang, "training.episode", i=1, n=2))
-    page.wait_for_function("document.getElementById('message').hidden", timeout=TIMEOUT)
+    flow.episode_running()
     page.get_by_test_id("good").wait_for(timeout=TIMEOUT)
     page.keyboard.press("ArrowUp")
     page.get_by_text(t(lang, "training.sent_good")).wait_for(timeout=TIMEOUT)
@@ -152,12 +119,8 @@ def train_taxi(flow: Flow) -> None:
 
 def go_through(browser: Any, base_url: str, lang: str, pid: str) -> str:
     """The whole study in ``lang``; returns the participant's ID code."""
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    context = browser.new_context(
-        viewport={"width": 1280, "height": 720}, locale="de-DE" if lang == "de" else "en-US"
-    )
-    page = context.new_page()
-    page.set_default_timeout(TIMEOUT)
+    page = new_tab(browser, lang)
+    context = page.context
     flow = Flow(page, lang)
     page.goto(f"{base_url}/s/{SLUG}?pid={pid}")
     flow.heading(t(lang, "language.title"))
@@ -210,7 +173,9 @@ def go_through(browser: Any, base_url: str, lang: str, pid: str) -> str:
     flow.submit()
 
     flow.heading(t(lang, "done.title"))
-    assert page.get_by_test_id("completion-code").inner_text().strip() == code
+    # No completion code in this study: the end reminds of the ID code instead.
+    assert page.get_by_test_id("id-code").inner_text().strip() == code
+    assert page.get_by_test_id("completion-code").count() == 0
     flow.shot("done")
     page.goto(f"{base_url}/s/{SLUG}")  # returning through the link lands on the end again
     flow.heading(t(lang, "done.title"))

@@ -3,6 +3,7 @@
 // Python). Frames are painted in requestAnimationFrame and each paint is reported with its time;
 // every input is stamped with the time of its event, on the browser's clock.
 
+import { decodeFrame, drawOverlay } from "./frames.js";
 import { icon } from "./icons.js";
 
 const root = document.getElementById("training");
@@ -13,10 +14,6 @@ const canvas = document.getElementById("canvas");
 const ctx = canvas.getContext("2d");
 const $ = (id) => document.getElementById(id);
 
-const LIT = "rgb(255, 196, 0)";
-const FAINT = "rgb(150, 150, 150)";
-const EDGE = "rgb(40, 40, 40)";
-const DIRECTIONS = { up: [0, -1], right: [1, 0], down: [0, 1], left: [-1, 0] };
 const KEY_NAMES = {
   ArrowUp: "keys.arrow_up",
   ArrowDown: "keys.arrow_down",
@@ -26,9 +23,13 @@ const KEY_NAMES = {
   "-": "keys.minus",
   " ": "keys.space",
 };
-const FATAL = new Set(["replaced", "unknown_token", "not_training", "worker_failed", "server_error"]);
+const FATAL = new Set([
+  "replaced", "unknown_token", "not_training", "worker_failed", "server_error",
+  "storage_busy", "storage_failed",
+]);
 const RETRY_MS = [250, 500, 1000, 2000, 3000, 5000];
 const GIVE_UP_MS = 120_000;
+const OFFSET_SAMPLES = 30; // about half a minute of pings: long enough to meet a quick one
 
 /** The message ``key`` in the page's language with its {placeholders} filled in. */
 function t(key, args = {}) {
@@ -54,7 +55,24 @@ const state = {
   attempt: 0,
   fatal: false,
   countdownTimer: null,
+  offsets: [], // arrival on this clock minus the server time a message carries, ms
 };
+
+// -- the server's clock ----------------------------------------------------------------------
+
+/** One sample of this clock against the server's: a message stamped ``serverMs`` arrived now. */
+function clockSample(serverMs) {
+  state.offsets.push(now() - serverMs);
+  if (state.offsets.length > OFFSET_SAMPLES) state.offsets.shift();
+}
+
+/** A time on the server's clock (ms) on this browser's clock; null before the first sample. */
+function browserTime(serverMs) {
+  if (state.offsets.length === 0) return null;
+  // The network delay only adds to a sample, so the smallest recent one is the best offset;
+  // only the recent ones, so a drifting clock is followed.
+  return serverMs + Math.min(...state.offsets);
+}
 
 // -- connection ------------------------------------------------------------------------------
 
@@ -117,8 +135,10 @@ function control(message) {
   switch (message.type) {
     case "ping":
       send({ type: "pong", id: message.id, t: now() });
+      clockSample(message.t);
       return;
     case "welcome":
+      clockSample(message.t);
       welcome(message);
       return;
     case "run_start":
@@ -176,13 +196,16 @@ function runStart(message) {
 function countdown(message) {
   state.running = false;
   updateButtons();
-  const ends = performance.now() + message.seconds * 1000;
+  // The end the server set, on this clock: a countdown that arrives late (resent after a
+  // reconnect, or held up on the way) shows the seconds really left, not all of them.
+  const ends = browserTime(message.ends_at) ?? now() + message.seconds * 1000;
+  const most = Math.ceil(message.seconds);
   const key = $("message").dataset.after === "run" ? "training.next_run" : "training.next_episode";
   const first = !$("message").dataset.after;
   showMessage();
   clearInterval(state.countdownTimer);
   const tick = () => {
-    const left = Math.max(0, Math.ceil((ends - performance.now()) / 1000));
+    const left = Math.min(most, Math.max(0, Math.ceil((ends - now()) / 1000)));
     if (first) {
       $("message-text").textContent = t("training.starts_in", { s: left });
       $("countdown").textContent = "";
@@ -249,9 +272,15 @@ function ack(message) {
 }
 
 function error(message) {
+  if (message.code.startsWith("storage_") && message.ref) {
+    // The event is kept and retried: its ack comes once it is committed.
+    $("sent").textContent = t("errors.storage_pending");
+    $("sent").className = "sent";
+    return;
+  }
   const text = M[`errors.${message.code}`] ?? t("errors.refused");
   if (FATAL.has(message.code)) {
-    state.fatal = message.code === "replaced" || message.code === "worker_failed" || message.code === "server_error";
+    state.fatal = message.code !== "unknown_token" && message.code !== "not_training";
     if (message.code === "unknown_token" || message.code === "not_training") {
       location.reload();
       return;
@@ -266,10 +295,7 @@ function error(message) {
 // -- frames ----------------------------------------------------------------------------------
 
 async function frame(data) {
-  const view = new DataView(data);
-  const length = view.getUint32(0, false);
-  const header = JSON.parse(new TextDecoder().decode(new Uint8Array(data, 4, length)));
-  const png = new Blob([new Uint8Array(data, 4 + length)], { type: "image/png" });
+  const { header, png } = decodeFrame(data);
   state.newestSeq = Math.max(state.newestSeq, header.seq);
   const bitmap = await createImageBitmap(png);
   if (header.seq < state.newestSeq && state.pending && state.pending.header.seq > header.seq) {
@@ -303,59 +329,11 @@ function paint(timestamp) {
   }
   ctx.drawImage(bitmap, 0, 0);
   bitmap.close();
-  if (header.overlay) drawOverlay(header.overlay);
+  if (header.overlay) drawOverlay(ctx, header.overlay);
   state.onScreen = header;
   send({ type: "shown", seq: header.seq, t: performance.timeOrigin + timestamp });
   sessionStorage.setItem(`coachable-seq-${token.slice(0, 8)}`, String(header.seq));
   hud(header);
-}
-
-/** The planned action where the server says: arrows around the agent or the box under the car. */
-function drawOverlay(overlay) {
-  ctx.save();
-  ctx.lineWidth = 1.5;
-  if (overlay.kind === "segments") {
-    const n = overlay.slots.length;
-    const height = Math.max(6, Math.floor(overlay.size / 4));
-    const left = overlay.x - Math.floor(overlay.size / 2);
-    const top = overlay.y - Math.floor(height / 2);
-    const width = overlay.size / n;
-    for (let i = 0; i < n; i += 1) {
-      const x0 = Math.round(left + i * width);
-      const x1 = Math.round(left + (i + 1) * width) - 1;
-      if (i === overlay.lit) {
-        ctx.fillStyle = LIT;
-        ctx.fillRect(x0, top, x1 - x0 + 1, height);
-        ctx.strokeStyle = EDGE;
-      } else {
-        ctx.strokeStyle = FAINT;
-      }
-      ctx.strokeRect(x0 + 0.5, top + 0.5, x1 - x0, height - 1);
-    }
-  } else if (overlay.kind === "arrows") {
-    const half = Math.max(3, overlay.size / 3);
-    overlay.slots.forEach((slot, i) => {
-      const [dx, dy] = DIRECTIONS[slot];
-      const cx = overlay.x + dx * overlay.size;
-      const cy = overlay.y + dy * overlay.size;
-      const bx = cx - dx * half;
-      const by = cy - dy * half;
-      ctx.beginPath();
-      ctx.moveTo(cx + dx * half, cy + dy * half);
-      ctx.lineTo(bx - dy * half, by + dx * half);
-      ctx.lineTo(bx + dy * half, by - dx * half);
-      ctx.closePath();
-      if (i === overlay.lit) {
-        ctx.fillStyle = LIT;
-        ctx.fill();
-        ctx.strokeStyle = EDGE;
-      } else {
-        ctx.strokeStyle = FAINT;
-      }
-      ctx.stroke();
-    });
-  }
-  ctx.restore();
 }
 
 function hud(header) {
