@@ -6,7 +6,7 @@ import argparse
 import getpass
 import sys
 
-from coachable.serve_command import settings_from
+from coachable.serve_command import add_database_option, settings_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -18,11 +18,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="read the password from the first line of standard input instead of asking",
     )
-    parser.add_argument(
-        "--db",
-        default=None,
-        help="the SQLite file (default: ./coachable.db) or a database URL (also: DATABASE_URL)",
-    )
+    add_database_option(parser)
 
 
 def read_password(from_stdin: bool) -> str:
@@ -41,7 +37,6 @@ def run(args: argparse.Namespace) -> int:
     from server.db.engine import Database
     from server.db.migrate import prepare
 
-    args.host = args.port = None
     settings = settings_from(args)
     password = read_password(args.password_stdin)
     prepare(settings.url, settings.embedded)

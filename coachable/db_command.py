@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from coachable.serve_command import settings_from
+from coachable.serve_command import add_database_option, settings_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -14,11 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("upgrade", "current"),
         help="upgrade: migrate to the latest revision; current: show the revision",
     )
-    parser.add_argument(
-        "--db",
-        default=None,
-        help="the SQLite file (default: ./coachable.db) or a database URL (also: DATABASE_URL)",
-    )
+    add_database_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,7 +23,6 @@ def run(args: argparse.Namespace) -> int:
 
     from server.db.migrate import current_revision, head_revision, upgrade
 
-    args.host = args.port = None
     settings = settings_from(args)
     if args.action == "upgrade":
         upgrade(settings.url)

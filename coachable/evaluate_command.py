@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from coachable.serve_command import settings_from
+from coachable.serve_command import add_database_option, settings_from
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -19,11 +19,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--retry-failed", action="store_true", help="queue failed evaluations again first"
     )
-    parser.add_argument(
-        "--db",
-        default=None,
-        help="the SQLite file (default: ./coachable.db) or a database URL (also: DATABASE_URL)",
-    )
+    add_database_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,7 +32,6 @@ def run(args: argparse.Namespace) -> int:
     from server.evaluation.queue import pending_jobs, requeue_running, retry_failed
     from server.evaluation.worker import run_pending
 
-    args.host = args.port = None
     settings = settings_from(args)
     prepare(settings.url, settings.embedded)
     db = Database(settings.url)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from coachable.serve_command import settings_from
+from coachable.serve_command import add_database_option, settings_from
 
 MINARI_FOLDER = "minari"
 """The folder under ``--out`` that holds the Minari datasets (``MINARI_DATASETS_PATH``)."""
@@ -22,11 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"also write one Minari dataset per condition into OUT/{MINARI_FOLDER} "
         "(needs the minari extra: pip install 'coachable[minari]')",
     )
-    parser.add_argument(
-        "--db",
-        default=None,
-        help="the SQLite file (default: ./coachable.db) or a database URL (also: DATABASE_URL)",
-    )
+    add_database_option(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,7 +32,6 @@ def run(args: argparse.Namespace) -> int:
     from server.export.minari import MinariUnavailable, export_minari, minari_format
     from server.export.tables import tables_for_slug, write_export
 
-    args.host = args.port = None
     settings = settings_from(args)
     if args.minari:
         try:

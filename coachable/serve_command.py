@@ -9,16 +9,21 @@ from pathlib import Path
 from server.settings import Settings
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``coachable serve``."""
-    parser.add_argument("--host", default=None, help="address to listen on (default: 127.0.0.1)")
-    parser.add_argument("--port", type=int, default=None, help="port to listen on (default: 8000)")
+def add_database_option(parser: argparse.ArgumentParser) -> None:
+    """``--db``, which every command that opens the database takes."""
     parser.add_argument(
         "--db",
         default=None,
         help="the SQLite file (default: ./coachable.db), or a database URL such as "
         "postgresql://user@host/coachable (also: DATABASE_URL)",
     )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``coachable serve``."""
+    parser.add_argument("--host", default=None, help="address to listen on (default: 127.0.0.1)")
+    parser.add_argument("--port", type=int, default=None, help="port to listen on (default: 8000)")
+    add_database_option(parser)
     parser.add_argument(
         "--workers",
         type=int,
@@ -30,9 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def settings_from(args: argparse.Namespace) -> Settings:
     """The settings: environment and ``.env`` first, the command line over them."""
     overrides: dict[str, object] = {}
-    if args.host is not None:
+    if getattr(args, "host", None) is not None:
         overrides["host"] = args.host
-    if args.port is not None:
+    if getattr(args, "port", None) is not None:
         overrides["port"] = args.port
     if getattr(args, "workers", None) is not None:
         overrides["workers"] = args.workers

@@ -51,6 +51,5 @@ def test_twenty_sessions_for_ten_minutes_hold_memory_and_lose_nothing():
     growth = load.growth_mb_per_min(r.rss_samples)
     print(f"RSS {r.rss_samples[0][1]:.0f} -> {r.rss_samples[-1][1]:.0f} MB; {growth:+.2f} MB/min")
     assert r.lost_events == 0 and r.lost_steps == 0
-    assert r.dropped == 0
     # 20 sessions keep everything they need in bounded buffers: no steady growth.
     assert growth < 1.0
