@@ -5,7 +5,8 @@ Each measurement starts ``coachable serve`` as its own process on a fresh SQLite
 simulated participants (``server.live.sim_client``) over real WebSockets on loopback: Mountain
 Car at 68 ms steps, the thesis's oracle advising at 5 % per step (the machinery is
 ``benchmarks/serve.py``'s). Reported per N: step lateness p50 / p99, whether the sessions are
-*held* (p99 ≤ 10 ms, no dropped frame), the time from a key press to its acknowledgement p50 /
+*held* (p99 ≤ 10 ms, no dropped frame; *floor p99* is a bare process keeping the same
+deadlines, what the machine itself allows), the time from a key press to its acknowledgement p50 /
 p99 (an ack is sent only after the event is committed), CPU and memory per session, and rows
 lost (acknowledged events missing from the database, painted steps without a row).
 
@@ -52,13 +53,14 @@ def row(r: Result) -> str:
     return (
         f"{r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} {'yes' if r.held else 'no':>4} "
         f"{r.events:>6} {r.ack_p50:8.1f} {r.ack_p99:8.1f} {r.cpu_per_session:10.2f} "
-        f"{r.mb_per_session:8.2f} {r.lost_events:>5} {r.lost_steps:>5}"
+        f"{r.mb_per_session:8.2f} {r.lost_events:>11} {r.lost_steps:>10} {r.floor_p99:9.2f}"
     )
 
 
 HEADER = (
     f"{'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'held':>4} {'events':>6} {'ack p50':>8} "
-    f"{'ack p99':>8} {'CPU %/sess':>10} {'MB/sess':>8} {'lost events':>5} {'lost steps':>5}"
+    f"{'ack p99':>8} {'CPU %/sess':>10} {'MB/sess':>8} {'lost events':>11} {'lost steps':>10} "
+    f"{'floor p99':>9}"
 )
 
 

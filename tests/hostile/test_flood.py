@@ -76,10 +76,17 @@ def flood(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Flood]:
 
 
 def server_connection(flood: Flood) -> Any:
-    """The server's side of the flooding participant's socket (its counters)."""
+    """The server's side of the flooding participant's socket (its counters), once the page's
+    hello has attached it (a frame seen by the page is not yet proof on a loaded machine)."""
     with flood.server.db.sessions() as session:
         pid = session.scalar(select(Participant.id).where(Participant.token == flood.token))
-    return flood.server.app.state.hub.sessions[pid].connection
+    deadline = time.monotonic() + 30
+    while True:
+        session = flood.server.app.state.hub.sessions.get(pid)
+        if session is not None and session.connection is not None:
+            return session.connection
+        assert time.monotonic() < deadline, "the page's connection was never attached"
+        time.sleep(0.02)
 
 
 def fresh_episode(page: RawPage) -> dict[str, Any]:
@@ -127,8 +134,8 @@ def passed_at_most(rows: list[Any], rate: float, burst: int) -> float:
 def test_a_burst_beyond_60_events_is_refused_and_counted_the_interaction_limit_holding(flood):
     page = RawPage(flood.server.ws_url, flood.token)
     page.open()
-    conn = server_connection(flood)
     frame = fresh_episode(page)
+    conn = server_connection(flood)
     ids = send_flood(page, frame, "burst", 100)
     answers, end = answers_until(page, ids, all_answered=True)
     assert end.close_code is None  # 40 refusals are within the abuse limit
@@ -159,8 +166,9 @@ def test_a_flood_of_2000_events_is_cut_off_with_1008_and_every_event_read_is_ans
     seen_before, heard_before = max(other.paints), len(other.messages)
     page = RawPage(flood.server.ws_url, flood.token)
     page.open()
+    frame = fresh_episode(page)
     conn = server_connection(flood)
-    ids = send_flood(page, fresh_episode(page), "flood", 2000)
+    ids = send_flood(page, frame, "flood", 2000)
     answers, end = answers_until(page, ids, all_answered=False)
     assert (end.close_code, end.close_reason) == (1008, ABUSE)
     rows = stored(flood, "flood")
