@@ -13,11 +13,18 @@ from agents.episode import Episode, run_episode
 
 @dataclass
 class Evaluation:
-    """Returns, steps and success of each evaluation episode."""
+    """Returns, steps, success and how each evaluation episode ended.
+
+    ``terminated[i]`` is True when the environment ended episode i (a goal, a crash, a landing);
+    ``truncated[i]`` when its time limit cut it off first. An episode that reaches a terminal
+    state on its last allowed step counts as terminated, so the two never both hold.
+    """
 
     returns: list[float] = field(default_factory=list)
     steps: list[int] = field(default_factory=list)
     success: list[bool | None] = field(default_factory=list)
+    terminated: list[bool] = field(default_factory=list)
+    truncated: list[bool] = field(default_factory=list)
 
     @property
     def mean_return(self) -> float:
@@ -29,6 +36,11 @@ class Evaluation:
         """The fraction of successful episodes, for envs that tell success."""
         known = [s for s in self.success if s is not None]
         return float(np.mean(known)) if known else None
+
+    @property
+    def truncated_rate(self) -> float | None:
+        """The fraction of episodes the time limit ended: the thesis's "no goal" (5.2.1)."""
+        return float(np.mean(self.truncated)) if self.truncated else None
 
 
 def evaluate(
@@ -51,4 +63,6 @@ def evaluate(
         result.returns.append(episode.ret)
         result.steps.append(len(episode.steps))
         result.success.append(episode.success)
+        result.terminated.append(episode.outcome == "terminated")
+        result.truncated.append(episode.outcome == "truncated")
     return result

@@ -140,10 +140,16 @@ class NetworkLearner:
         """``array`` as a tensor on the learner's device."""
         return torch.as_tensor(array, dtype=dtype, device=self.device)
 
-    def step(self, loss: torch.Tensor) -> float:
-        """One Adam step on ``loss``; returns the loss value before the step."""
+    def step(self, loss: torch.Tensor, max_grad_norm: float | None = None) -> float:
+        """One Adam step on ``loss``; returns the loss value before the step.
+
+        With ``max_grad_norm`` the gradient of all parameters together is scaled down to at most
+        that Euclidean norm first (as stable-baselines3's DQN does, at 10 by default).
+        """
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
+        if max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(self.net.parameters(), max_grad_norm)
         self.optimizer.step()
         self.n_gradient_steps += 1
         self.last_loss = loss.item()

@@ -35,6 +35,10 @@ def double_dqn_targets(
 class DoubleDQN(NetworkLearner):
     """Double DQN with a replay memory and a target network Q' copied from Q every few steps.
 
+    Steps are environment steps, i.e. calls of :meth:`update`, as in the thesis ("the target
+    network was updated every 25th step") and in stable-baselines3: the warm-up counts, and
+    ``target_update`` means the same whatever ``train_every`` and ``gradient_steps`` are.
+
     Args:
         n_inputs: length of the feature vector (the raw state for Lunar Lander).
         n_actions: number of discrete actions, one network output each.
@@ -42,10 +46,16 @@ class DoubleDQN(NetworkLearner):
         gamma: discount factor (thesis 5.3.3: 0.99).
         batch_size: transitions N per gradient step (thesis 5.3.3: 64).
         memory_size: transitions the replay memory holds before it overwrites the oldest.
-        target_update: Q' = Q after every ``target_update``-th gradient step (thesis 5.3.3: 25).
+        target_update: Q' = Q after every ``target_update``-th environment step (thesis 5.3.3:
+            25), before that step's gradient steps.
         learning_starts: transitions in the memory before the first gradient step (default
             ``batch_size``, the least a batch can be drawn from).
-        train_every: one gradient step per ``train_every`` transitions.
+        train_every: train after every ``train_every``-th environment step.
+        gradient_steps: gradient steps each time it trains, each on a fresh batch
+            (``train_every=4, gradient_steps=4`` is stable-baselines3's ``train_freq=4,
+            gradient_steps=-1``).
+        max_grad_norm: scale each gradient down to at most this norm (stable-baselines3: 10);
+            None does not clip, as in the thesis.
         hidden: hidden layer sizes (thesis 5.3.3: 150 and 120).
         seed: seeds the initial parameters and the replay sampling.
         loss: ``"mse"`` as in the thesis, or ``"huber"`` (smooth L1, as in many DQN codes).
@@ -66,6 +76,8 @@ class DoubleDQN(NetworkLearner):
         target_update: int = 25,
         learning_starts: int | None = None,
         train_every: int = 1,
+        gradient_steps: int = 1,
+        max_grad_norm: float | None = None,
         hidden: Sequence[int] = (150, 120),
         seed: int = 0,
         loss: str = "mse",
@@ -77,6 +89,10 @@ class DoubleDQN(NetworkLearner):
             raise ValueError(f"learning_starts ({learning_starts}) < batch_size ({batch_size})")
         if batch_size > memory_size:
             raise ValueError(f"batch_size ({batch_size}) > memory_size ({memory_size})")
+        if train_every < 1 or gradient_steps < 1 or target_update < 1:
+            raise ValueError("train_every, gradient_steps and target_update must be at least 1")
+        if max_grad_norm is not None and max_grad_norm <= 0:
+            raise ValueError(f"max_grad_norm must be positive or None, got {max_grad_norm}")
         if loss not in LOSSES:
             raise ValueError(f"loss must be one of {sorted(LOSSES)}, got {loss!r}")
         memory = ReplayMemory(
@@ -95,6 +111,8 @@ class DoubleDQN(NetworkLearner):
         self.target_update = target_update
         self.learning_starts = learning_starts
         self.train_every = train_every
+        self.gradient_steps = gradient_steps
+        self.max_grad_norm = max_grad_norm
         self.loss = loss
         self.target_net = self._copy_of_net()
         self.n_transitions = 0
@@ -108,7 +126,7 @@ class DoubleDQN(NetworkLearner):
         action_next: int | None,
         terminal: bool,
     ) -> None:
-        """Store the transition and, once the memory holds enough, take one gradient step.
+        """Store the transition (one environment step); copy Q' and train when they are due.
 
         ``action_next`` is not used: Double DQN is off-policy. ``terminal`` must be True only when
         the episode ended in the environment (termination), not when it was cut off by a time limit.
@@ -117,8 +135,15 @@ class DoubleDQN(NetworkLearner):
             phi=phi, action=action, reward=reward, phi_next=phi_next, done=float(terminal)
         )
         self.n_transitions += 1
+        if self.n_transitions % self.target_update == 0:
+            self.copy_target()
         if len(self.memory) >= self.learning_starts and self.n_transitions % self.train_every == 0:
-            self.train_on(self.memory.sample(self.batch_size, self.rng))
+            for _ in range(self.gradient_steps):
+                self.train_on(self.memory.sample(self.batch_size, self.rng))
+
+    def copy_target(self) -> None:
+        """Q' = Q: the target network takes the online network's parameters."""
+        self.target_net.load_state_dict(self.net.state_dict())
 
     def td_targets(self, batch: dict[str, np.ndarray]) -> torch.Tensor:
         """The Double DQN targets t_i of a batch with fields reward, phi_next and done."""
@@ -133,14 +158,20 @@ class DoubleDQN(NetworkLearner):
             )
 
     def train_on(self, batch: dict[str, np.ndarray]) -> float:
-        """One gradient step on the error between Q(s_i, a_i) and t_i (thesis 3.2.1); returns it."""
+        """One gradient step on the error between Q(s_i, a_i) and t_i (thesis 3.2.1); returns it.
+
+        Q' is left alone: :meth:`update` copies it on its schedule of environment steps.
+        """
         targets = self.td_targets(batch)
         actions = self.tensor(batch["action"], torch.int64).unsqueeze(1)
         q = self.net(self.tensor(batch["phi"])).gather(1, actions).squeeze(1)
-        loss = self.step(LOSSES[self.loss](q, targets))
-        if self.n_gradient_steps % self.target_update == 0:
-            self.target_net.load_state_dict(self.net.state_dict())
-        return loss
+        return self.step(LOSSES[self.loss](q, targets), self.max_grad_norm)
+
+    def __setstate__(self, state: dict) -> None:
+        # Learning states saved before these settings existed trained like their defaults.
+        state.setdefault("gradient_steps", 1)
+        state.setdefault("max_grad_norm", None)
+        super().__setstate__(state)
 
     def _copy_of_net(self) -> MLP:
         target = MLP(self.n_inputs, self.n_actions, self.hidden, self.activation, torch.Generator())

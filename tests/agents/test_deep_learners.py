@@ -89,6 +89,54 @@ def test_huber_loss_is_quadratic_only_near_zero():
     assert tiny_dqn(loss="huber").train_on(BATCH) == pytest.approx(expected, rel=1e-6)
 
 
+# The MSE's gradient on BATCH, by hand: Q(s_i, a_i) - t_i = 3.475, -0.46, -1 (a = 1, 0, 1),
+# dL/dQ_i = 2 (Q_i - t_i) / 3 = 2.31667, -0.30667, -0.66667, and every hidden unit is active with
+# h_i = phi_i. Output layer: dL/dW2[a] = sum over i with a_i = a of dL/dQ_i h_i, dL/db2[a] the
+# same without h_i. With W1 = W2 = I the first layer's gradient is the same numbers.
+GRADIENT_W = [[-0.92, -0.30667], [1.15833 - 0.66667, 4.63333 - 0.66667]]
+GRADIENT_B = [-0.30667, 2.31667 - 0.66667]
+GRADIENT_NORM = np.sqrt(2 * (np.sum(np.square(GRADIENT_W)) + np.sum(np.square(GRADIENT_B))))
+
+
+def gradients(network: MLP) -> list[np.ndarray]:
+    """The gradient the last step left in each parameter (W1, b1, W2, b2)."""
+    return [p.grad.numpy().copy() for p in network.parameters()]
+
+
+@pytest.mark.parametrize(
+    ("max_grad_norm", "scale"),
+    [(None, 1.0), (10.0, 1.0), (1.0, 1.0 / GRADIENT_NORM)],
+    ids=["no clipping", "norm below the limit", "clipped to norm 1"],
+)
+def test_gradient_step_clips_the_gradient_norm(max_grad_norm: float | None, scale: float):
+    assert abs(GRADIENT_NORM - 6.2822) < 1e-4
+    dqn = tiny_dqn(max_grad_norm=max_grad_norm)
+    dqn.train_on(BATCH)
+    expected = [GRADIENT_W, GRADIENT_B, GRADIENT_W, GRADIENT_B]
+    for got, want in zip(gradients(dqn.net), expected, strict=True):
+        np.testing.assert_allclose(got, np.asarray(want) * scale, rtol=1e-4, atol=1e-6)
+    norm = np.sqrt(sum(np.sum(g**2) for g in gradients(dqn.net)))
+    assert norm == pytest.approx(min(GRADIENT_NORM, max_grad_norm or np.inf), rel=1e-4)
+
+
+def test_clipping_changes_the_second_adam_step():
+    # Adam's first step is lr g / |g| (up to its eps) whatever the scale of g, so clipping shows
+    # from the second step on: clipped, both gradients have norm 0.1; unclipped, the second is
+    # several times the first, and Adam's moments weigh the two differently.
+    clipped, free = tiny_dqn(max_grad_norm=0.1), tiny_dqn()
+
+    def largest_difference() -> float:
+        pairs = zip(parameters(clipped.net), parameters(free.net), strict=True)
+        return max(float((a - b).abs().max()) for a, b in pairs)
+
+    for dqn in (clipped, free):
+        dqn.train_on(BATCH)
+    assert largest_difference() < 1e-6
+    for dqn in (clipped, free):
+        dqn.train_on({**BATCH, "reward": BATCH["reward"] * 10})
+    assert largest_difference() > 1e-4
+
+
 def transitions(rng: np.random.Generator, n: int, n_inputs: int = 8, n_actions: int = 4):
     """Random transitions (phi, action, reward, phi_next, action_next, terminal)."""
     for _ in range(n):
@@ -111,18 +159,41 @@ def test_no_gradient_step_before_learning_starts():
     assert not same(parameters(dqn.net), before)
 
 
-def test_target_network_is_copied_exactly_every_k_gradient_steps():
-    k = 3
-    dqn = DoubleDQN(8, 4, hidden=(16,), batch_size=4, target_update=k)
-    last_copy = parameters(dqn.net)
-    for transition in transitions(np.random.default_rng(1), 4 + 3 * k):
+@pytest.mark.parametrize(("train_every", "gradient_steps"), [(1, 1), (2, 3)])
+def test_target_network_is_copied_every_k_environment_steps(train_every, gradient_steps):
+    # Q' = Q at env steps 5, 10, 15, ..., warm-up included, before that step's training; the
+    # gradient steps in between (1 per step, or 3 per second step) do not move the schedule.
+    k = 5
+    dqn = DoubleDQN(
+        8,
+        4,
+        hidden=(16,),
+        batch_size=4,
+        learning_starts=7,
+        target_update=k,
+        train_every=train_every,
+        gradient_steps=gradient_steps,
+    )
+    initial = parameters(dqn.net)
+    last_copy = initial
+    for step, transition in enumerate(transitions(np.random.default_rng(1), 23), start=1):
+        before = parameters(dqn.net)
         dqn.update(*transition)
-        if dqn.n_gradient_steps % k == 0:
-            last_copy = parameters(dqn.net)
-        else:
-            assert not same(parameters(dqn.target_net), parameters(dqn.net))
-        assert same(parameters(dqn.target_net), last_copy)
-    assert dqn.n_gradient_steps == 1 + 3 * k
+        if step % k == 0:
+            last_copy = before
+        assert same(parameters(dqn.target_net), last_copy), step
+    assert not same(last_copy, initial)  # the copy at step 20 took trained parameters
+    trained = [s for s in range(7, 24) if s % train_every == 0]
+    assert dqn.n_gradient_steps == gradient_steps * len(trained)
+    assert not same(parameters(dqn.target_net), parameters(dqn.net))
+
+
+def test_bad_schedules_are_refused():
+    for kwargs in ({"train_every": 0}, {"gradient_steps": 0}, {"target_update": 0}):
+        with pytest.raises(ValueError):
+            DoubleDQN(8, 4, **kwargs)
+    with pytest.raises(ValueError):
+        DoubleDQN(8, 4, max_grad_norm=0.0)
 
 
 def test_train_every_spaces_the_gradient_steps():
