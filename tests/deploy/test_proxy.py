@@ -67,21 +67,22 @@ def listening(port: int) -> bool:
 
 
 def nginx_binary() -> str:
-    """Debian's nginx, installed with apt-get when it is missing (skip if it cannot be)."""
+    """Debian's nginx, installed with apt-get when it is missing; the test fails if it cannot be
+    (make test installs it with the browser tools), since a skipped proxy test tests nothing."""
     found = shutil.which("nginx") or shutil.which("nginx", path="/usr/sbin:/sbin")
     if found:
         return found
     sudo = [] if os.geteuid() == 0 else ["sudo", "-n"]
     if sudo and shutil.which("sudo") is None:
-        pytest.skip("nginx is not installed, and without root or sudo apt-get cannot install it")
+        pytest.fail("nginx is not installed, and without root or sudo apt-get cannot install it")
     apt = [*sudo, "env", "DEBIAN_FRONTEND=noninteractive", "apt-get"]
     for command in ([*apt, "update", "-qq"], [*apt, "install", "-y", "-qq", "nginx"]):
         result = subprocess.run(command, capture_output=True, text=True, timeout=900)
         if result.returncode != 0:
-            pytest.skip(f"nginx is not installed and apt-get could not install it: {result.stderr}")
+            pytest.fail(f"nginx is not installed and apt-get could not install it: {result.stderr}")
     found = shutil.which("nginx", path="/usr/sbin:/sbin:/usr/bin")
     if not found:
-        pytest.skip("apt-get installed nginx, but no nginx binary was found")
+        pytest.fail("apt-get installed nginx, but no nginx binary was found")
     return found
 
 
