@@ -209,6 +209,7 @@ class LiveSession:
         if previous is not None and previous is not conn:
             from server.live.connection import CLOSE_REPLACED
 
+            self._interrupted()  # the old page went without the server seeing it go
             await previous.send(ErrorMessage(code="replaced", message="another page took over"))
             await previous.close(CLOSE_REPLACED, "replaced")
         if self._grace is not None:
@@ -222,12 +223,19 @@ class LiveSession:
         if self.connection is not conn:
             return
         self.connection = None
+        self._interrupted()
         self._connected.clear()
         self._wake.set()
         if self.task is not None and not self.task.done():
             self._grace = asyncio.get_running_loop().call_later(
                 self.hub.settings.grace_period, self.task.cancel
             )
+
+    def _interrupted(self) -> None:
+        """The page went away in the middle of an episode (counted even when another page
+        takes over before the steps noticed)."""
+        if self.episode is not None and self.episode.running:
+            self.episode.pauses += 1
 
     async def _wait_connected(self) -> Connection:
         """The attached page, once its clock is synced; waits while there is none."""
@@ -419,7 +427,6 @@ class LiveSession:
                 )
                 break
             if command == "paused":
-                ep.pauses += 1
                 conn = await self._wait_connected()
                 t = clock.now()
                 frame = await self._call("reshow", t_show=t + self._display_latency())
