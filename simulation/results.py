@@ -25,7 +25,7 @@ Z95 = 1.959963984540054
 """The standard normal's 97.5 % quantile: mean +- Z95 * sd / sqrt(n) is the 95 % interval."""
 
 EPISODE_COLUMNS = ("algorithm", "run", "episode", "return", "steps")
-EVALUATION_COLUMNS = ("algorithm", "run", "eval_episode", "return", "steps", "success")
+EVALUATION_COLUMNS = ("algorithm", "run", "eval_episode", "return", "steps", "success", "truncated")
 
 
 def mean_ci95(values: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -63,12 +63,7 @@ def _finite(x: float) -> float | None:
     return None if math.isnan(x) else float(x)
 
 
-def no_goal(rows: Sequence[dict[str, Any]], max_steps: int) -> list[bool]:
-    """Whether each evaluation episode ran to the step limit (reached no goal, thesis 5.2.1)."""
-    return [row["steps"] >= max_steps for row in rows]
-
-
-def algorithm_summary(results: Sequence[RunResult], has_success: bool, max_steps: int) -> dict:
+def algorithm_summary(results: Sequence[RunResult], has_success: bool) -> dict:
     """The summary of one algorithm's runs."""
     mean, low, high = mean_ci95(returns_matrix(results))
     rows = [row for r in results for row in r.evaluation]
@@ -80,7 +75,9 @@ def algorithm_summary(results: Sequence[RunResult], has_success: bool, max_steps
         "eval_return_mean": float(returns.mean()) if rows else None,
         "eval_return_median": float(np.median(returns)) if rows else None,
         "eval_success_rate": float(np.mean(successes)) if has_success and successes else None,
-        "eval_no_goal_rate": float(np.mean(no_goal(rows, max_steps))) if rows else None,
+        # Cut off by the time limit, no goal reached (thesis 5.2.1); a goal on the last allowed
+        # step is terminated, not truncated.
+        "eval_no_goal_rate": float(np.mean([r["truncated"] for r in rows])) if rows else None,
         "wall_time_s": float(sum(r.wall_time_s for r in results)),
     }
 
@@ -94,8 +91,7 @@ def summarize(experiment: Experiment, results: Iterable[RunResult]) -> dict[str,
     return {
         "env": experiment.env,
         "algorithms": {
-            label: algorithm_summary(rs, study.has_success, study.max_steps)
-            for label, rs in grouped.items()
+            label: algorithm_summary(rs, study.has_success) for label, rs in grouped.items()
         },
     }
 

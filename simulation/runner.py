@@ -233,8 +233,8 @@ def run_job(job: Job, progress: Progress | None = None) -> RunResult:
         ev = evaluate(
             agent, env, experiment.eval_episodes, seed=seeds["eval"], model=spec.eval_model
         )
-        for i, (ret, steps, success) in enumerate(
-            zip(ev.returns, ev.steps, ev.success, strict=True)
+        for i, (ret, steps, success, truncated) in enumerate(
+            zip(ev.returns, ev.steps, ev.success, ev.truncated, strict=True)
         ):
             result.evaluation.append(
                 {
@@ -244,6 +244,7 @@ def run_job(job: Job, progress: Progress | None = None) -> RunResult:
                     "return": float(ret),
                     "steps": int(steps),
                     "success": success,
+                    "truncated": bool(truncated),
                 }
             )
     env.close()

@@ -19,27 +19,20 @@ algorithm = "sarsa"
 label = "Advice"
 algorithm = "advice"
 """
+SMALL = ("--runs", "2", "--episodes", "3", "--eval-episodes", "1")
+"""Two runs of three episodes, one evaluation episode each."""
+
+
+def command(name: str, path, out, *options: str) -> list[str]:
+    """The command line of ``coachable NAME``, quiet and in this process."""
+    return [name, str(path), "--out", str(out), *options, "--quiet", "--workers", "1"]
 
 
 def test_simulate(tmp_path, capsys):
     path = tmp_path / "tiny.toml"
     path.write_text(EXPERIMENT)
     out = tmp_path / "out"
-    args = [
-        "simulate",
-        str(path),
-        "--out",
-        str(out),
-        "--runs",
-        "2",
-        "--episodes",
-        "3",
-        "--eval-episodes",
-        "1",
-        "--quiet",
-        "--workers",
-        "1",
-    ]
+    args = command("simulate", path, out, *SMALL)
     assert main(args) == 0
     printed = capsys.readouterr()
     assert "SARSA" in printed.out and "Advice" in printed.out
@@ -58,22 +51,8 @@ def test_simulate_one_algorithm_without_figures(tmp_path, capsys):
     path = tmp_path / "tiny.toml"
     path.write_text(EXPERIMENT)
     out = tmp_path / "out"
-    args = [
-        "simulate",
-        str(path),
-        "--out",
-        str(out),
-        "--runs",
-        "1",
-        "--episodes",
-        "2",
-        "--algorithms",
-        "Advice",
-        "--no-figures",
-        "--quiet",
-        "--workers",
-        "1",
-    ]
+    options = ("--runs", "1", "--episodes", "2", "--algorithms", "Advice", "--no-figures")
+    args = command("simulate", path, out, *options)
     assert main(args) == 0
     assert list(json.loads((out / "summary.json").read_text())["algorithms"]) == ["Advice"]
     assert not (out / "learning_curves.png").exists()
@@ -96,25 +75,7 @@ def test_sweep(tmp_path, capsys):
     path = tmp_path / "tiny.toml"
     path.write_text(EXPERIMENT)
     out = tmp_path / "sweep"
-    args = [
-        "sweep",
-        str(path),
-        "--out",
-        str(out),
-        "--runs",
-        "2",
-        "--episodes",
-        "3",
-        "--eval-episodes",
-        "1",
-        "--grid",
-        "a.alpha=0.01,0.1",
-        "--score",
-        "train",
-        "--quiet",
-        "--workers",
-        "1",
-    ]
+    args = command("sweep", path, out, *SMALL, "--grid", "a.alpha=0.01,0.1", "--score", "train")
     assert main(args) == 0
     printed = capsys.readouterr().out
     assert "best setting per algorithm" in printed

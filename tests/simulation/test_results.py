@@ -54,9 +54,19 @@ def _result(label, run, returns, evals, wall=1.0):
         {"algorithm": label, "run": run, "episode": i, "return": r, "steps": 100}
         for i, r in enumerate(returns)
     ]
+    # An evaluation episode is (return, steps, success[, truncated]); by default one of 200
+    # steps ran out of time.
     evaluation = [
-        {"algorithm": label, "run": run, "eval_episode": i, "return": r, "steps": s, "success": ok}
-        for i, (r, s, ok) in enumerate(evals)
+        {
+            "algorithm": label,
+            "run": run,
+            "eval_episode": i,
+            "return": r,
+            "steps": s,
+            "success": ok,
+            "truncated": cut[0] if cut else s == 200,
+        }
+        for i, (r, s, ok, *cut) in enumerate(evals)
     ]
     return RunResult(label, run, episodes, evaluation, wall)
 
@@ -66,6 +76,7 @@ def test_summary_numbers_by_hand():
         _result("A", 0, [-200.0, -150.0], [(-120.0, 120, True), (-200.0, 200, False)], 1.5),
         _result("A", 1, [-180.0, -130.0], [(-110.0, 110, True), (-130.0, 130, True)], 2.5),
         _result("B", 0, [-200.0, -200.0], [(-200.0, 200, False), (-200.0, 200, False)]),
+        _result("C", 0, [-200.0], [(-199.0, 200, True, False)]),
     ]
     summary = summarize(_experiment(), results)
     assert summary["env"] == "mountain_car"
@@ -90,6 +101,8 @@ def test_summary_numbers_by_hand():
     b = summary["algorithms"]["B"]
     assert b["train_return_ci95"] == [[None, None], [None, None]]  # a single run
     assert b["eval_no_goal_rate"] == 1.0
+    # The goal reached on the 200th step: the episode ended there, it did not run out of time.
+    assert summary["algorithms"]["C"]["eval_no_goal_rate"] == 0.0
 
 
 def test_success_rate_is_null_where_the_env_tells_no_success():
@@ -118,8 +131,17 @@ def test_files_are_tidy(tmp_path):
         ("B", "0", "1"),
     ]
     evaluation = read_csv(tmp_path / "evaluation.csv")
-    assert list(evaluation[0]) == ["algorithm", "run", "eval_episode", "return", "steps", "success"]
+    assert list(evaluation[0]) == [
+        "algorithm",
+        "run",
+        "eval_episode",
+        "return",
+        "steps",
+        "success",
+        "truncated",
+    ]
     assert evaluation[0]["success"] == "1" and evaluation[-1]["success"] == "0"
+    assert evaluation[0]["truncated"] == "0" and evaluation[-1]["truncated"] == "1"
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert list(summary) == ["env", "algorithms"]
     assert list(summary["algorithms"]) == ["A", "B"]

@@ -7,25 +7,10 @@ import json
 
 import pytest
 
-from simulation.experiment import experiment_from_dict
 from simulation.results import read_csv
 from simulation.runner import run_job
 from simulation.simulate import RunStore, run_experiment, slug
-
-
-def small_experiment(**changes):
-    data = {
-        "env": "gridworld",
-        "runs": 2,
-        "episodes": 3,
-        "eval_episodes": 2,
-        "algorithms": [
-            {"label": "SARSA", "algorithm": "sarsa"},
-            {"label": "TAMER", "algorithm": "tamer"},
-        ],
-    }
-    data.update(changes)
-    return experiment_from_dict(data)
+from tests.simulation.small import small_experiment
 
 
 class Counting:

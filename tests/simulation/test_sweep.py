@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 
-from simulation.experiment import experiment_from_dict
 from simulation.results import read_csv
 from simulation.runner import RunResult
 from simulation.sweep import (
@@ -16,22 +15,11 @@ from simulation.sweep import (
     set_path,
     sweep_rows,
 )
+from tests.simulation.small import small_experiment
 
 
 def experiment(**changes):
-    data = {
-        "env": "gridworld",
-        "runs": 2,
-        "episodes": 3,
-        "eval_episodes": 2,
-        "algorithms": [
-            {"label": "SARSA", "algorithm": "sarsa"},
-            {"label": "TAMER", "algorithm": "tamer"},
-            {"label": "Advice", "algorithm": "advice"},
-        ],
-    }
-    data.update(changes)
-    return experiment_from_dict(data)
+    return small_experiment("sarsa", "tamer", "advice", **changes)
 
 
 def test_parse_grid_reads_toml_values():
