@@ -27,7 +27,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from serve import LATENESS_GOAL_MS, STEP_WAIT_MS, Result, measure  # noqa: E402
+from serve import (  # noqa: E402
+    LATENESS_GOAL_MS,
+    STEP_WAIT_MS,
+    Result,
+    measure,
+    print_machine_alone,
+)
 
 
 def growth_mb_per_min(samples: list[tuple[float, float]]) -> float:
@@ -51,16 +57,18 @@ def soak(sessions: int, seconds: float, sample_every: float = 10.0) -> Result:
 def row(r: Result) -> str:
     """One line of the table."""
     return (
-        f"{r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} {'yes' if r.held else 'no':>4} "
+        f"{r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} {r.late_share:8.2f} "
+        f"{'yes' if r.held else 'no':>4} "
         f"{r.events:>6} {r.ack_p50:8.1f} {r.ack_p99:8.1f} {r.cpu_per_session:10.2f} "
-        f"{r.mb_per_session:8.2f} {r.lost_events:>11} {r.lost_steps:>10} {r.floor_p99:9.2f}"
+        f"{r.mb_per_session:8.2f} {r.lost_events:>11} {r.lost_steps:>10} {r.floor_p99:9.2f} "
+        f"{r.floor_share:11.2f}"
     )
 
 
 HEADER = (
-    f"{'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'held':>4} {'events':>6} {'ack p50':>8} "
-    f"{'ack p99':>8} {'CPU %/sess':>10} {'MB/sess':>8} {'lost events':>11} {'lost steps':>10} "
-    f"{'floor p99':>9}"
+    f"{'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'>10 ms %':>8} {'held':>4} {'events':>6} "
+    f"{'ack p50':>8} {'ack p99':>8} {'CPU %/sess':>10} {'MB/sess':>8} {'lost events':>11} "
+    f"{'lost steps':>10} {'floor p99':>9} {'floor >10 %':>11}"
 )
 
 
@@ -91,6 +99,7 @@ def main() -> None:
             f"the second half {growth_mb_per_min(r.rss_samples):+.2f} MB/min"
         )
         return
+    print_machine_alone(args.seconds)
     print(HEADER)
     held = 0
     for n in args.sessions:

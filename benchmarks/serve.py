@@ -7,7 +7,10 @@ the thesis's oracle giving advice at 5 % per step. After a warm-up it measures f
 then stops everything and reads the steps back from the database.
 
 A session is *held* when the p99 of step lateness (frame sent minus its deadline) is at most
-10 ms and no frame was dropped (sent but never painted). The pipelines: ``palette`` (the envs'
+10 ms and no frame was dropped (sent but never painted). What the machine itself allows is
+measured too: a bare process keeping the same deadlines, once alone before the first server
+starts and again during every measured window (*floor*); each row gives the share of steps, and of
+the floor's wake-ups, later than 10 ms. The pipelines: ``palette`` (the envs'
 index image as a palette PNG, the server's default) and ``baseline`` (gymnasium's ``render()`` and
 Pillow's PNG at default settings), measured in the same run.
 
@@ -29,6 +32,7 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -58,6 +62,10 @@ class Result:
     client_cpu: float
     floor_p99: float
     """p99 lateness of the bare probe process over the same window, ms."""
+    late_share: float = math.nan
+    """Percent of the steps sent more than the goal (10 ms) after their deadline."""
+    floor_share: float = math.nan
+    """Percent of the bare probe's wake-ups more than 10 ms late, over the same window."""
     events: int = 0
     """Feedback and advice events the pages sent in the window."""
     ack_p50: float = math.nan
@@ -126,6 +134,23 @@ asyncio.run(main(float(sys.argv[1]), float(sys.argv[2])))
 """
 """A bare process keeping the same 68 ms deadlines, doing nothing else: the machine's own
 lateness, the floor under the server's."""
+
+
+def late_percent(late_ms: Any) -> float:
+    """Percent of ``late_ms`` beyond the lateness goal."""
+    late_ms = np.asarray(late_ms, dtype=float)
+    return 100.0 * float(np.mean(late_ms > LATENESS_GOAL_MS)) if late_ms.size else math.nan
+
+
+def machine_alone(seconds: float) -> list[float]:
+    """The probe's lateness (ms) with nothing else of the benchmark running: the machine's own."""
+    out = subprocess.run(
+        [sys.executable, "-c", PROBE, str(seconds), str(STEP_WAIT_MS / 1000)],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    return [float(x) * 1000 for x in out.split()]
 
 
 def prepare_database(path: Path) -> None:
@@ -361,12 +386,25 @@ def measure(
         mb_per_session=window.rss_growth / n,
         client_cpu=100 * window.client_cpu / (t1 - t0),
         floor_p99=float(np.percentile(window.floor, 99)),
+        late_share=late_percent(late),
+        floor_share=late_percent(window.floor),
         events=len(ack),
         ack_p50=float(np.percentile(ack, 50)) if ack else math.nan,
         ack_p99=float(np.percentile(ack, 99)) if ack else math.nan,
         rss_samples=window.rss_samples,
         lost_events=lost_events,
         lost_steps=lost_steps,
+    )
+
+
+def print_machine_alone(seconds: float) -> None:
+    """The probe's lateness before any server starts: what the machine allows at best."""
+    alone = machine_alone(seconds)
+    print(
+        f"the machine alone ({seconds:.0f} s, nothing else of the benchmark running): "
+        f"p50 {np.percentile(alone, 50):.2f} ms, p99 {np.percentile(alone, 99):.2f} ms, "
+        f"max {max(alone):.2f} ms, {late_percent(alone):.2f} % later than "
+        f"{LATENESS_GOAL_MS:.0f} ms"
     )
 
 
@@ -390,9 +428,11 @@ def main() -> None:
         f"{ADVICE_PROBABILITY:.0%} per step; {args.seconds:.0f} s measured per run"
     )
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
+    print_machine_alone(args.seconds)
     header = (
-        f"{'pipeline':<9} {'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'fps':>6} {'dropped':>7} "
-        f"{'CPU %/sess':>10} {'MB/sess':>8} {'client CPU %':>12} {'floor p99':>9}  held"
+        f"{'pipeline':<9} {'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'>10 ms %':>8} {'fps':>6} "
+        f"{'dropped':>7} {'CPU %/sess':>10} {'MB/sess':>8} {'client CPU %':>12} "
+        f"{'floor p99':>9} {'floor >10 %':>11}  held"
     )
     print(header)
     results = []
@@ -401,9 +441,10 @@ def main() -> None:
             r = measure(pipeline, n, args.warmup, args.seconds)
             results.append(r)
             print(
-                f"{r.pipeline:<9} {r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} {r.fps:6.0f} "
-                f"{r.dropped:>7} {r.cpu_per_session:10.2f} {r.mb_per_session:8.2f} "
-                f"{r.client_cpu:12.1f} {r.floor_p99:9.2f}  {'yes' if r.held else 'no'}",
+                f"{r.pipeline:<9} {r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} "
+                f"{r.late_share:8.2f} {r.fps:6.0f} {r.dropped:>7} {r.cpu_per_session:10.2f} "
+                f"{r.mb_per_session:8.2f} {r.client_cpu:12.1f} {r.floor_p99:9.2f} "
+                f"{r.floor_share:11.2f}  {'yes' if r.held else 'no'}",
                 flush=True,
             )
             if not r.held and not args.keep_going:
