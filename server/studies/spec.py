@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Iterator
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -17,6 +19,18 @@ KINDS: dict[str, tuple[str, ...]] = {
     "both": ("feedback", "advice"),
 }
 """The events each interaction kind lets a participant send (a veto comes with the env)."""
+
+
+def _numbers(value: Any, path: str) -> Iterator[tuple[str, float]]:
+    """Every float in nested settings, with its dotted path."""
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from _numbers(item, f"{path}.{key}")
+    elif isinstance(value, list | tuple):
+        for i, item in enumerate(value):
+            yield from _numbers(item, f"{path}[{i}]")
+    elif isinstance(value, float):
+        yield path, value
 
 
 class ConditionSpec(BaseModel):
@@ -58,6 +72,9 @@ class ConditionSpec(BaseModel):
                     f"interaction: {self.algorithm} does not learn from {kind}; "
                     f"it learns from {', '.join(learns) or 'no interaction'}"
                 )
+        for path, value in _numbers(self.hyperparameters, "hyperparameters"):
+            if not math.isfinite(value):
+                raise ValueError(f"{path}: must be a finite number, got {value}")
         try:
             # Building the agent checks every setting, down to each learner's arguments.
             make_agent(self.algorithm, self.env, self.hyperparameters)
@@ -124,6 +141,12 @@ class StudySpec(BaseModel):
             missing = sorted(set(self.languages) - self.consent.keys())
             if missing:
                 raise ValueError(f"consent: no text in {', '.join(missing)}")
+        if "final" in self.questionnaires and len(self.conditions) < 2:
+            # The final form compares the conditions; a study of one never shows it.
+            raise ValueError(
+                "questionnaires.final: the final form compares the conditions and is shown only "
+                "in a study of two or more; this study has one condition"
+            )
         known = templates()
         for name, form in self.questionnaires.items():
             if isinstance(form, str):

@@ -9,7 +9,7 @@ from pydantic import ValidationError
 
 from server.participants.flow import study_flow
 from server.participants.service import balanced_latin_square
-from server.studies.spec import ConditionSpec
+from server.studies.spec import ConditionSpec, StudySpec
 
 
 def condition(**fields):
@@ -32,12 +32,28 @@ def test_env_defaults_fill_the_pace_and_the_limit():
         ({"algorithm": "tamer", "interaction": "advice"}, "tamer does not learn from advice"),
         ({"hyperparameters": {"a": {"alhpa": 0.1}}}, "hyperparameters:"),
         ({"episodes_per_run": 0}, "episodes_per_run"),
+        (
+            {"hyperparameters": {"a": {"alpha": float("nan")}}},
+            "hyperparameters.a.alpha: must be a finite number, got nan",
+        ),
+        (
+            {"hyperparameters": {"q": {"hidden": [150, float("inf")]}}},
+            "hyperparameters.q.hidden[1]: must be a finite number, got inf",
+        ),
     ],
 )
 def test_invalid_conditions_name_the_field(fields, says):
     with pytest.raises(ValidationError) as caught:
         condition(**fields)
     assert says in str(caught.value)
+
+
+def test_a_final_form_needs_two_conditions():
+    study = {"slug": "one", "name": "One", "questionnaires": {"final": "final_mountain_car"}}
+    with pytest.raises(ValidationError, match="questionnaires.final: the final form compares"):
+        StudySpec(**study, conditions=[condition()])
+    both = StudySpec(**study, conditions=[condition(), condition(name="d")])
+    assert both.questionnaires == {"final": "final_mountain_car"}
 
 
 def test_balanced_latin_square_of_four_by_hand():
