@@ -27,7 +27,6 @@ from server.admin.deps import COOKIE, CurrentAdmin
 from server.admin.templates import page
 from server.db.models import Interaction, Participant, Study
 from server.deps import DbDep
-from server.live.clock import ClockSync
 from server.live.connection import CLOSE_POLICY
 from server.live.hub import LiveHub
 from server.live.scheduler import lateness_summary
@@ -75,18 +74,6 @@ def episode_lateness(ep: EpisodeState) -> dict[str, float | None]:
     return lateness_summary(late)
 
 
-def recent_rtt(sync: ClockSync) -> float | None:
-    """The best round trip of the newest clock-sync bucket (the latest estimate it keeps)."""
-    best = sync._best  # ClockSync keeps one sample per bucket, the newest last
-    return best[-1].rtt if best else None
-
-
-def grace_left(session: LiveSession, loop_time: float) -> float | None:
-    """Seconds until a disconnected session gives up on its page (None: not waiting)."""
-    handle = session._grace
-    return None if handle is None else max(0.0, handle.when() - loop_time)
-
-
 def ms(seconds: float | None) -> float | None:
     """Seconds as milliseconds, None kept."""
     return None if seconds is None else seconds * 1000.0
@@ -105,7 +92,7 @@ def connection_health(session: LiveSession, loop_time: float) -> dict[str, Any]:
     }
     if not session.connected:
         health["state"] = "reconnecting"
-        health["grace_left"] = grace_left(session, loop_time)
+        health["grace_left"] = session.grace_left(loop_time)
         return health
     sync = conn.sync
     if not sync.synced:
@@ -113,7 +100,7 @@ def connection_health(session: LiveSession, loop_time: float) -> dict[str, Any]:
         return health
     health.update(
         rtt_min_ms=ms(sync.rtt_min),
-        rtt_recent_ms=ms(recent_rtt(sync)),
+        rtt_recent_ms=ms(sync.recent_rtt),
         offset_ms=ms(sync.offset()),
         drift_ppm=sync.drift_ppm,
     )

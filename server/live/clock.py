@@ -77,6 +77,11 @@ class ClockSync:
         """True once at least one round trip was measured."""
         return self.samples > 0
 
+    @property
+    def recent_rtt(self) -> float | None:
+        """The best round trip (s) of the newest bucket, the latest estimate; None: none yet."""
+        return self._best[-1].rtt if self._best else None
+
     def add(self, sent: float, browser: float, received: float) -> None:
         """Record a ping sent at ``sent``, answered with ``browser``, back at ``received``."""
         sample = SyncSample(sent, browser, received)

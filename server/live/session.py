@@ -231,6 +231,11 @@ class LiveSession:
                 self.hub.settings.grace_period, self.task.cancel
             )
 
+    def grace_left(self, loop_time: float) -> float | None:
+        """Seconds until a session whose page went away gives up on it (None: not waiting)."""
+        handle = self._grace
+        return None if handle is None else max(0.0, handle.when() - loop_time)
+
     def _interrupted(self) -> None:
         """The page went away in the middle of an episode (counted even when another page
         takes over before the steps noticed)."""
