@@ -67,9 +67,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await pool.start()
         writer = StepWriter(db, settings.writer_interval)
         writer.start()
-        app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock)
-        app.state.evaluations = EvaluationWorker(db)
-        await app.state.evaluations.start()
+        evaluations = app.state.evaluations = EvaluationWorker(db, settings.evaluation_poll)
+        await evaluations.start()
+        app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock, evaluations.wake)
         freeze_heap()
         try:
             yield

@@ -38,6 +38,9 @@ class Settings(BaseSettings):
     """Seconds a disconnected session keeps its agent in memory, waiting for the page to return."""
     writer_interval: float = Field(default=0.5, gt=0, le=1.0)
     """Seconds between two batch writes of steps (at most one second)."""
+    evaluation_poll: float = Field(default=30.0, gt=0)
+    """Seconds between two looks for pending evaluations queued by another server process on the
+    same database (this process's own run ends and retries start their evaluation at once)."""
     ping_interval: float = Field(default=1.0, gt=0)
     """Seconds between two clock-sync pings on a live connection."""
     ping_burst: int = Field(default=8, ge=1)

@@ -39,8 +39,10 @@ log = logging.getLogger(__name__)
 NICE = 10
 """How much lower than the server the evaluation process runs (``os.nice``)."""
 
-POLL_INTERVAL = 2.0
-"""Seconds between two looks for pending evaluations while there are none."""
+POLL_INTERVAL = 30.0
+"""Seconds between two looks for pending evaluations while there are none (the server's
+``evaluation_poll``): the live server wakes the worker when one of its runs ends and the results
+page when an evaluation is retried; the poll finds what another process queued."""
 
 
 def evaluation_main(conn: Connection, every: int) -> None:

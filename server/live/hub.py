@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+from collections.abc import Callable
 
 from server.db.engine import Database
 from server.live.clock import ServerClock
@@ -29,12 +30,15 @@ class LiveHub:
         pool: WorkerPool,
         writer: StepWriter,
         clock: ServerClock,
+        run_ended: Callable[[], None] = lambda: None,
     ) -> None:
         self.settings = settings
         self.db = db
         self.pool = pool
         self.writer = writer
         self.clock = clock
+        self.run_ended = run_ended
+        """Called after a run's end is stored (its evaluation is queued then)."""
         self.sessions: dict[int, LiveSession] = {}
 
     async def attach(

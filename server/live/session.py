@@ -383,6 +383,7 @@ class LiveSession:
             await self.hub.db.run(store.save_checkpoint, plan.run_id, "run", done, index, agent)
         status = "finished_early" if finished else "completed"
         await self.hub.db.run(store.end_run, plan.run_id, status, {"episodes_done": done})
+        self.hub.run_ended()
         more = familiarization or plan.number < c.runs
         self._resent = []
         await self._send(

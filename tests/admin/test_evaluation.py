@@ -24,11 +24,13 @@ from server.db.engine import Database
 from server.db.models import Evaluation, Participant, TrainingRun
 from server.evaluation.queue import FIRST_SEED, retry_failed, study_progress
 from server.evaluation.worker import EvaluationWorker, run_pending
+from server.live.sim_client import SimulatedPage
 from server.live.store import end_run, save_checkpoint
 from server.studies.service import create_study, get_study
 from server.studies.spec import ConditionSpec, EvaluationSpec, StudySpec
 from tests.admin.conftest import make_app
 from tests.database import database_arg
+from tests.server.conftest import fast_condition, join_training, start_server
 
 WAIT = 120.0
 """Seconds a test waits for the worker (a loaded machine is slow to spawn it)."""
@@ -269,3 +271,36 @@ def _no_stray_processes():
     import multiprocessing
 
     assert not [p for p in multiprocessing.active_children() if p.name == "coachable-evaluation"]
+
+
+def test_a_live_run_that_ends_starts_its_evaluation_at_once(tmp_path):
+    # The worker looks for queued evaluations once an hour here: only the run's end can start it.
+    server = start_server(tmp_path / "coachable.db", evaluation_poll=3600.0)
+    try:
+        add_study(server.db, "woken", fast_condition(episodes_per_run=1, runs=1), episodes=3)
+        token = join_training(server.url, "woken")
+
+        async def train():
+            page = SimulatedPage(server.ws_url, token)
+            await page.open()
+            await page.wait_type("training_end", timeout=60)
+            await page.close()
+
+        asyncio.run(train())
+
+        def played(session):
+            return session.scalars(
+                select(Evaluation)
+                .join(TrainingRun, Evaluation.run_id == TrainingRun.id)
+                .join(Participant, TrainingRun.participant_id == Participant.id)
+                .where(Participant.token == token)
+            ).all()
+
+        deadline = time.monotonic() + 60
+        while (rows := server.db.call(played))[0].status != "done":
+            assert time.monotonic() < deadline, f"the evaluation is still {rows[0].status}"
+            time.sleep(0.2)
+        (row,) = rows
+        assert len(row.returns) == 3 and all(-200 <= r <= 0 for r in row.returns)
+    finally:
+        server.stop()
