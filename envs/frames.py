@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import struct
 import zlib
+from abc import ABC, abstractmethod
 from typing import Any
 
 import numpy as np
@@ -147,3 +148,52 @@ def rgb_from_indexed(index: np.ndarray, palette: bytes) -> np.ndarray:
 def paste_opaque(index: np.ndarray, box: tuple[slice, slice], pixels: np.ndarray) -> None:
     """Paste an index sprite into ``index`` at ``box``; 255 marks its transparent pixels."""
     np.copyto(index[box], pixels, where=pixels != 255)
+
+
+class Painting(ABC):
+    """An env drawn as a palette image: the still scene (``draw_background``, which also places
+    the flag sprite in ``_flag_box``/``_flag_pixels``) is drawn once per episode and kept, the
+    moving parts (``draw_moving``) on a copy of it every frame, the flag pasted last, on top."""
+
+    palette: bytes
+    """The palette of the env's index images."""
+
+    def _forget_background(self) -> None:
+        """Drop the kept scene (a new episode has new terrain, a new flag)."""
+        self._background: Image.Image | None = None
+        self._flag_box: tuple[slice, slice] = (slice(0, 0), slice(0, 0))
+        self._flag_pixels = np.zeros((0, 0), dtype=np.uint8)
+
+    @abstractmethod
+    def draw_background(self) -> Image.Image:
+        """The still scene as a palette image; sets the flag sprite."""
+
+    @abstractmethod
+    def draw_moving(self, draw: ImageDraw.ImageDraw) -> None:
+        """Draw what moves onto a copy of the background."""
+
+    @property
+    @abstractmethod
+    def can_render(self) -> bool:
+        """False before the first reset."""
+
+    def render_indexed(self) -> tuple[np.ndarray, bytes]:
+        """The current frame as (index image H×W uint8, palette bytes)."""
+        if not self.can_render:
+            raise RuntimeError("call reset() before rendering")
+        if getattr(self, "_background", None) is None:
+            self._background = self.draw_background()
+        image = self._background.copy()
+        self.draw_moving(ImageDraw.Draw(image))
+        index = np.array(image)
+        paste_opaque(index, self._flag_box, self._flag_pixels)
+        return index, self.palette
+
+    def render(self) -> np.ndarray:
+        """The current frame as an RGB array (H, W, 3)."""
+        return rgb_from_indexed(*self.render_indexed())
+
+    def close(self) -> None:
+        """Release the kept scene (no window is ever opened)."""
+        self._forget_background()
+        super().close()

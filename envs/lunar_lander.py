@@ -11,7 +11,7 @@ from gymnasium.envs.box2d.lunar_lander import LunarLander as GymLunarLander
 from gymnasium.utils import EzPickle
 from PIL import Image, ImageDraw
 
-from envs.frames import paste_opaque, rgb_from_indexed
+from envs.frames import Painting
 from envs.study import ActionInfo, Overlay, StudyInfo
 
 VIEW_W = VIEWPORT_W
@@ -44,7 +44,7 @@ PALETTE = bytes(
 """Sky, ground, lander body, lander outline, flag, then the particle colours from young to old."""
 
 
-class LunarLander(GymLunarLander):
+class LunarLander(Painting, GymLunarLander):
     """
     ## Description
 
@@ -103,6 +103,7 @@ class LunarLander(GymLunarLander):
         "render_fps": round(1000 / 63),
     }
 
+    palette: ClassVar[bytes] = PALETTE
     study: ClassVar[StudyInfo] = StudyInfo(
         name="lunar_lander",
         env_id="coachable/LunarLander-v0",
@@ -151,9 +152,7 @@ class LunarLander(GymLunarLander):
         EzPickle.__init__(self, render_mode, max_steps)
         self.max_steps = self.study.max_steps if max_steps is None else max_steps
         self.elapsed_steps = 0
-        self._background: Image.Image | None = None
-        self._flag_box: tuple[slice, slice] = (slice(0, 0), slice(0, 0))
-        self._flag_pixels = np.zeros((0, 0), dtype=np.uint8)
+        self._forget_background()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -161,7 +160,7 @@ class LunarLander(GymLunarLander):
         """Start an episode as LunarLander-v3 does; new terrain, the step count restarts."""
         obs, info = super().reset(seed=seed, options=options)
         self.elapsed_steps = 0
-        self._background = None
+        self._forget_background()
         return obs, {**info, "success": False}
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -207,7 +206,7 @@ class LunarLander(GymLunarLander):
         """World coordinates (scaled to pixels, y up) to frame pixels (y down)."""
         return x, VIEW_H - 1 - y
 
-    def _draw_background(self) -> Image.Image:
+    def draw_background(self) -> Image.Image:
         """Sky, the moon's surface and the two flags as a palette image."""
         image = Image.new("P", (VIEW_W, VIEW_H), SKY)
         draw = ImageDraw.Draw(image)
@@ -236,14 +235,13 @@ class LunarLander(GymLunarLander):
         background.putpalette(PALETTE)
         return background
 
-    def render_indexed(self) -> tuple[np.ndarray, bytes]:
-        """The current frame as (index image 600×600 uint8, palette bytes)."""
-        if self.lander is None:
-            raise RuntimeError("call reset() before rendering")
-        if self._background is None:
-            self._background = self._draw_background()
-        image = self._background.copy()
-        draw = ImageDraw.Draw(image)
+    @property
+    def can_render(self) -> bool:
+        """After the first reset."""
+        return self.lander is not None
+
+    def draw_moving(self, draw: ImageDraw.ImageDraw) -> None:
+        """The engines' particles, the lander and its legs."""
         r = PARTICLE_RADIUS
         for particle in self.particles:
             age = min(PARTICLE_COLORS - 1, max(0, round((1.0 - particle.ttl) / PARTICLE_DECAY) - 1))
@@ -256,15 +254,3 @@ class LunarLander(GymLunarLander):
                 transform = body.transform
                 path = [self._to_frame(*(transform * v * SCALE)) for v in fixture.shape.vertices]
                 draw.polygon(path, fill=BODY, outline=OUTLINE)
-        index = np.array(image)
-        paste_opaque(index, self._flag_box, self._flag_pixels)
-        return index, PALETTE
-
-    def render(self) -> np.ndarray:
-        """The current frame as an RGB array (600, 600, 3)."""
-        return rgb_from_indexed(*self.render_indexed())
-
-    def close(self) -> None:
-        """Release the cached background (no window is ever opened)."""
-        self._background = None
-        super().close()

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium.envs.classic_control.mountain_car import MountainCarEnv
 from PIL import Image, ImageDraw
 
-from envs.frames import paste_opaque, rgb_from_indexed
+from envs.frames import Painting
 from envs.study import ActionInfo, Overlay, StudyInfo
 
 WIDTH, HEIGHT = 600, 400
@@ -33,7 +33,7 @@ PALETTE = bytes([g for grey in _GREYS for g in (grey, grey, grey)] + [128, 128, 
 SUPERSAMPLE = 4
 
 
-class MountainCar(MountainCarEnv):
+class MountainCar(Painting, MountainCarEnv):
     """
     ## Description
 
@@ -78,6 +78,7 @@ class MountainCar(MountainCarEnv):
         "render_fps": round(1000 / 68),
     }
 
+    palette: ClassVar[bytes] = PALETTE
     study: ClassVar[StudyInfo] = StudyInfo(
         name="mountain_car",
         env_id="coachable/MountainCar-v0",
@@ -106,9 +107,7 @@ class MountainCar(MountainCarEnv):
         self.max_steps = self.study.max_steps if max_steps is None else max_steps
         self.elapsed_steps = 0
         self.scale = WIDTH / (self.max_position - self.min_position)
-        self._background: Image.Image | None = None
-        self._flag_box: tuple[slice, slice] | None = None
-        self._flag_pixels: np.ndarray | None = None
+        self._forget_background()
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -145,7 +144,7 @@ class MountainCar(MountainCarEnv):
             lit=action,
         )
 
-    def _draw_background(self) -> Image.Image:
+    def draw_background(self) -> Image.Image:
         """The track (anti-aliased by supersampling) and the flag as a palette image."""
         xs = np.linspace(self.min_position, self.max_position, 100)
         ys = self._height(xs)
@@ -184,14 +183,13 @@ class MountainCar(MountainCarEnv):
         background.putpalette(PALETTE)
         return background
 
-    def render_indexed(self) -> tuple[np.ndarray, bytes]:
-        """The current frame as (index image 400×600 uint8, palette bytes)."""
-        if getattr(self, "state", None) is None:
-            raise RuntimeError("call reset() before rendering")
-        if self._background is None:
-            self._background = self._draw_background()
-        image = self._background.copy()
-        draw = ImageDraw.Draw(image)
+    @property
+    def can_render(self) -> bool:
+        """After the first reset."""
+        return getattr(self, "state", None) is not None
+
+    def draw_moving(self, draw: ImageDraw.ImageDraw) -> None:
+        """The car on its track."""
         position = float(self.state[0])
         angle = math.cos(3 * position)
         cos_a, sin_a = math.cos(angle), math.sin(angle)
@@ -212,15 +210,3 @@ class MountainCar(MountainCarEnv):
             wy = HEIGHT - 1 - int(offset * sin_a + base_y)
             r = WHEEL_RADIUS
             draw.ellipse((wx - r, wy - r, wx + r, wy + r), fill=WHEEL)
-        index = np.array(image)
-        paste_opaque(index, self._flag_box, self._flag_pixels)
-        return index, PALETTE
-
-    def render(self) -> np.ndarray:
-        """The current frame as an RGB array (400, 600, 3)."""
-        return rgb_from_indexed(*self.render_indexed())
-
-    def close(self) -> None:
-        """Release the cached background (no window is ever opened)."""
-        self._background = None
-        super().close()
