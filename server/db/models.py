@@ -257,6 +257,9 @@ class Episode(Base):
     refused: Mapped[int] = mapped_column(Integer, default=0)
     pauses: Mapped[int] = mapped_column(Integer, default=0)
     """Times the page disconnected during the episode (the steps wait while it is away)."""
+    rate_limited: Mapped[int] = mapped_column(Integer, default=0)
+    """Events refused before they reached the episode: the page sent more than a person can
+    (``ws_event_rate``); none of them is stored as an interaction."""
     frames_sent: Mapped[int] = mapped_column(Integer, default=0)
     frames_shown: Mapped[int] = mapped_column(Integer, default=0)
     frames_dropped: Mapped[int] = mapped_column(Integer, default=0)

@@ -310,6 +310,8 @@ async def live_endpoint(websocket: WebSocket, hub: LiveHub) -> None:
                 continue
             if conn.admit(parsed, received):
                 session.receive(parsed, received, conn)
+            else:
+                session.rate_limited()
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:

@@ -120,6 +120,7 @@ class EpisodeState:
         """Steps whose rows are queued for the writer."""
         self.due: dict[int, float] = {}
         self.pauses = 0
+        self.rate_limited = 0
         self.lateness: dict[str, float | None] = {}
         self.reanchors = 0
 
@@ -235,6 +236,11 @@ class LiveSession:
         """Seconds until a session whose page went away gives up on it (None: not waiting)."""
         handle = self._grace
         return None if handle is None else max(0.0, handle.when() - loop_time)
+
+    def rate_limited(self) -> None:
+        """The page's connection refused an event over the rate limit (counted in the episode)."""
+        if self.episode is not None and self.episode.running:
+            self.episode.rate_limited += 1
 
     def _interrupted(self) -> None:
         """The page went away in the middle of an episode (counted even when another page
@@ -597,6 +603,7 @@ class LiveSession:
                 "vetoes": counts.get("veto", 0),
                 "refused": counts.get("refused", 0),
                 "pauses": ep.pauses,
+                "rate_limited": ep.rate_limited,
                 "frames_sent": screen.sent,
                 "frames_shown": screen.shown,
                 "frames_dropped": screen.dropped,

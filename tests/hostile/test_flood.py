@@ -158,6 +158,7 @@ def test_a_burst_beyond_60_events_is_refused_and_counted_the_interaction_limit_h
     _, episodes, _, _ = run_rows(flood.server.db, flood.token)
     (episode,) = [e for es in episodes.values() for e in es if e.id == rows[0].episode_id]
     assert (episode.feedback, episode.refused) == (LIMIT, len(rows) - LIMIT)
+    assert episode.rate_limited == len(limited)  # the researcher sees the flood in the data
     page.close()
 
 

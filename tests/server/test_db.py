@@ -82,11 +82,10 @@ def test_a_stored_time_comes_back_as_the_same_instant_in_utc(tmp_path):
 @pytest.mark.parametrize("number", [math.nan, math.inf])
 def test_json_columns_refuse_what_postgresql_cannot_store(tmp_path, number):
     db = Database(database_url(tmp_path / "json.db"))
-    spec = StudySpec(
-        slug="nan",
-        name="NaN",
-        conditions=[fast_condition(hyperparameters={"a": {"alpha": number}})],
-    )
+    # The study spec refuses such a number by name; the database must hold the line below it.
+    condition = fast_condition().model_copy(update={"hyperparameters": {"a": {"alpha": number}}})
+    spec = StudySpec(slug="nan", name="NaN", conditions=[fast_condition()])
+    spec = spec.model_copy(update={"conditions": [condition]})
     refused = (StatementError, ValueError)  # SQLAlchemy wraps it on SQLite, psycopg does not
     with pytest.raises(refused, match="Out of range float values are not JSON compliant"):
         db.call(create_study, spec)
