@@ -79,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
         app,
         host=settings.host,
         port=settings.port,
-        ws_max_size=settings.ws_max_size,
         log_level="info",
+        **settings.websocket_options,
     )
     return 0

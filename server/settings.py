@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import AliasChoices, Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -49,6 +49,10 @@ class Settings(BaseSettings):
     """Seconds a new WebSocket has to send its hello."""
     ws_max_size: int = 65536
     """Largest message a browser may send, in bytes (larger: the socket is closed with 1009)."""
+    ws_keepalive: float = Field(default=5.0, gt=0)
+    """Seconds between two WebSocket pings (answered by the browser itself, even in a background
+    tab); a page that has not answered one this long after it was sent is gone, though no close
+    came (a network that went silent, a frozen page), and its session pauses."""
     ws_event_rate: float = Field(default=30.0, gt=0)
     """Events (feedback, advice, veto, reset, finish) per second a page may send, sustained.
     A person presses a few keys a second at most and the page ignores a held key's repeats, so
@@ -97,3 +101,12 @@ class Settings(BaseSettings):
             return self.public_url.rstrip("/")
         host = "127.0.0.1" if self.host in ("0.0.0.0", "::") else self.host
         return f"http://{host}:{self.port}"
+
+    @property
+    def websocket_options(self) -> dict[str, Any]:
+        """uvicorn's WebSocket settings: message size and the keep-alive that finds silent pages."""
+        return {
+            "ws_max_size": self.ws_max_size,
+            "ws_ping_interval": self.ws_keepalive,
+            "ws_ping_timeout": self.ws_keepalive,
+        }

@@ -20,6 +20,7 @@ from tests.faults.conftest import (
     new_participant,
     resend,
 )
+from tests.server.conftest import start_server
 from tests.server.test_live import run_rows
 
 
@@ -110,3 +111,42 @@ def test_events_in_flight_at_a_reload_are_stored_once(fault_server):
     assert [(e.client_id, e.accepted, e.episode_id, e.step) for e in events] == [
         (press.id, True, played.id, press.step)
     ]
+
+
+def test_a_page_that_goes_silent_pauses_its_episode_within_the_keepalive(tmp_path):
+    # No close, no reset: the page stops answering (a network gone quiet, a frozen tab).
+    server = start_server(tmp_path / "silent.db", ws_keepalive=0.5)
+    try:
+        token = new_participant(server, "silent", episodes_per_run=1)
+
+        async def scenario():
+            first = SimulatedPage(server.ws_url, token, seed=5)
+            await first.open()
+            await first.wait_paint(lambda p: p.step >= 20)
+            first._ws.transport.pause_reading()  # reads nothing more, so answers no ping
+            frozen_at = max(p.step for p in first.paints.values())
+            episode = first.on_screen.header["episode"]
+            await asyncio.sleep(3.0)
+            cut_network(first)
+            await first.close()
+            second = SimulatedPage(server.ws_url, token, seed=6)
+            await second.open(resume=True)
+            welcome = await second.wait_type("welcome")
+            resumed = await second.wait_paint(lambda p: True)
+            await second.wait_type("training_end", timeout=60)
+            await second.close()
+            return welcome, resumed, frozen_at, episode
+
+        welcome, resumed, frozen_at, episode = asyncio.run(scenario())
+        assert welcome["resumed"] is True
+        # The server found the page gone after at most two keep-alive periods (1 s, 40 steps of
+        # 25 ms) and paused: the episode waited for the page, it did not play on unseen for 3 s
+        # (120 steps) until the page came back.
+        assert resumed.header["episode"] == episode
+        assert frozen_at <= resumed.step <= frozen_at + 60
+        runs, episodes, steps, _ = run_rows(server.db, token)
+        (played,) = episodes[runs[0].id]
+        assert played.pauses == 1 and played.outcome in ("terminated", "truncated")
+        assert_steps_have_no_gap(episodes, steps)
+    finally:
+        server.stop()

@@ -67,7 +67,7 @@ def start_server(db_path: Path, **overrides: Any) -> LiveServer:
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
-    config = uvicorn.Config(app, log_level="warning", ws_max_size=settings.ws_max_size)
+    config = uvicorn.Config(app, log_level="warning", **settings.websocket_options)
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
