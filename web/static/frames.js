@@ -63,3 +63,17 @@ export function drawOverlay(ctx, overlay) {
   }
   ctx.restore();
 }
+
+/** Paint a decoded frame (an ImageBitmap, closed here) and its planned-action overlay onto the
+ * canvas, sized to the frame; true when the canvas had to change size. */
+export function drawFrame(canvas, ctx, bitmap, overlay) {
+  const resized = canvas.width !== bitmap.width || canvas.height !== bitmap.height;
+  if (resized) {
+    canvas.width = bitmap.width;
+    canvas.height = bitmap.height;
+  }
+  ctx.drawImage(bitmap, 0, 0);
+  bitmap.close();
+  if (overlay) drawOverlay(ctx, overlay);
+  return resized;
+}

@@ -3,7 +3,7 @@
 // Python). Frames are painted in requestAnimationFrame and each paint is reported with its time;
 // every input is stamped with the time of its event, on the browser's clock.
 
-import { decodeFrame, drawOverlay } from "./frames.js";
+import { decodeFrame, drawFrame } from "./frames.js";
 import { icon } from "./icons.js";
 
 const root = document.getElementById("training");
@@ -321,15 +321,10 @@ function paint(timestamp) {
   state.pending = null;
   if (!next) return;
   const { header, bitmap } = next;
-  if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
-    canvas.width = bitmap.width;
-    canvas.height = bitmap.height;
-    canvas.style.aspectRatio = `${bitmap.width} / ${bitmap.height}`;
-    canvas.style.setProperty("--aspect", String(bitmap.width / bitmap.height));
+  if (drawFrame(canvas, ctx, bitmap, header.overlay)) {
+    canvas.style.aspectRatio = `${canvas.width} / ${canvas.height}`;
+    canvas.style.setProperty("--aspect", String(canvas.width / canvas.height));
   }
-  ctx.drawImage(bitmap, 0, 0);
-  bitmap.close();
-  if (header.overlay) drawOverlay(ctx, header.overlay);
   state.onScreen = header;
   send({ type: "shown", seq: header.seq, t: performance.timeOrigin + timestamp });
   sessionStorage.setItem(`coachable-seq-${token.slice(0, 8)}`, String(header.seq));

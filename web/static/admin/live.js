@@ -1,7 +1,7 @@
 // The read-only live view: the frames one participant is sent, mirrored over /ws/admin/live/{id}.
 // Nothing is ever sent back; the server closes the socket if anything is.
 
-import { decodeFrame, drawOverlay } from "/static/frames.js";
+import { decodeFrame, drawFrame } from "/static/frames.js";
 
 const root = document.getElementById("live");
 const participant = root.dataset.participant;
@@ -136,13 +136,7 @@ function paint() {
   state.pending = null;
   if (!next) return;
   const { header, bitmap } = next;
-  if (canvas.width !== bitmap.width || canvas.height !== bitmap.height) {
-    canvas.width = bitmap.width;
-    canvas.height = bitmap.height;
-  }
-  ctx.drawImage(bitmap, 0, 0);
-  bitmap.close();
-  if (header.overlay) drawOverlay(ctx, header.overlay);
+  drawFrame(canvas, ctx, bitmap, header.overlay);
   clearInterval(state.countdown);
   notice(null);
   state.header = header;
