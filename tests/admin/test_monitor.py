@@ -6,9 +6,11 @@ import asyncio
 import base64
 import json
 import os
+import re
 import socket
 import statistics
 import threading
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -24,7 +26,7 @@ from server.admin.deps import COOKIE
 from server.admin.monitor_routes import step_rate
 from server.db.models import Episode, Interaction, Participant, Step, TrainingRun
 from server.live.protocol import decode_frame
-from server.live.sim_client import Network, SimulatedPage
+from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 from tests.admin.conftest import PASSWORD, USERNAME, log_in
 from tests.server.conftest import (
     LiveServer,
@@ -33,6 +35,7 @@ from tests.server.conftest import (
     join_training,
     start_server,
 )
+from tests.web.conftest import browser  # noqa: F401 - the headless Chromium fixture
 
 WAIT = 60.0
 """Seconds any condition of these tests may take on a busy machine."""
@@ -372,3 +375,48 @@ def test_a_viewer_that_never_reads_does_not_slow_the_participant(server, monkeyp
     gaps = [b - a for a, b in zip(times, times[1:], strict=False)]
     assert len(gaps) >= 40
     assert statistics.median(gaps) == pytest.approx(step_wait, rel=0.1)
+
+
+def test_the_live_view_in_chromium_shows_the_participants_screen_and_presses(
+    server: LiveServer,
+    browser: Any,  # noqa: F811
+) -> None:
+    add_study(server.db, "watched", fast_condition(step_wait_ms=100, episodes_per_run=1))
+    token = join_training(server.url, "watched")
+    pid = participant_id(server, token)
+    behaviour = OracleBehaviour("mountain_car", ("advice",), 0.2, seed=3)
+    page = SimulatedPage(server.ws_url, token, behaviour=behaviour, seed=3)
+    stop = threading.Event()
+
+    async def participate():
+        await page.open()
+        while not stop.is_set():
+            await asyncio.sleep(0.05)
+        await page.close()
+
+    participant = threading.Thread(target=asyncio.run, args=(participate(),), daemon=True)
+    participant.start()
+    context = browser.new_context()
+    try:
+        context.add_cookies([{"name": COOKIE, "value": admin_cookie(server), "url": server.url}])
+        view = context.new_page()
+        view.set_default_timeout(WAIT * 1000)
+        view.goto(f"{server.url}/admin/live/{pid}")
+        step = view.get_by_test_id("hud-step")
+        step.filter(has_text=re.compile(r"^\d+$")).wait_for()
+        first = int(step.inner_text())
+        # The participant's steps go on in the view, on a canvas the size of the env's frames.
+        deadline = time.monotonic() + WAIT
+        while int(step.inner_text() or first) == first:
+            assert time.monotonic() < deadline, "the view's step did not move"
+            view.wait_for_timeout(50)
+        assert view.locator("#canvas").evaluate("c => [c.width, c.height]") == [600, 400]
+        assert re.match(r"[1-9]\d* received", view.locator("#hud-frames").inner_text())
+        # The oracle's advice appears among the interactions, as the participant pressed it.
+        view.locator("#events li").first.wait_for()
+        assert "advice" in view.locator("#events li").first.inner_text()
+        assert not [m for m in page.messages if m["type"] == "error"]
+    finally:
+        context.close()
+        stop.set()
+        participant.join(WAIT)
