@@ -115,7 +115,9 @@ def test_events_in_flight_at_a_reload_are_stored_once(fault_server):
 
 def test_a_page_that_goes_silent_pauses_its_episode_within_the_keepalive(tmp_path):
     # No close, no reset: the page stops answering (a network gone quiet, a frozen tab).
-    server = start_server(tmp_path / "silent.db", ws_keepalive=0.5)
+    # A keep-alive of 1 s finds the page within 2 s; the page is back 5 s after it froze, well
+    # within the grace period.
+    server = start_server(tmp_path / "silent.db", ws_keepalive=1.0, grace_period=30.0)
     try:
         token = new_participant(server, "silent", episodes_per_run=1)
 
@@ -126,7 +128,7 @@ def test_a_page_that_goes_silent_pauses_its_episode_within_the_keepalive(tmp_pat
             first._ws.transport.pause_reading()  # reads nothing more, so answers no ping
             frozen_at = max(p.step for p in first.paints.values())
             episode = first.on_screen.header["episode"]
-            await asyncio.sleep(3.0)
+            await asyncio.sleep(5.0)
             cut_network(first)
             await first.close()
             second = SimulatedPage(server.ws_url, token, seed=6)
@@ -139,11 +141,11 @@ def test_a_page_that_goes_silent_pauses_its_episode_within_the_keepalive(tmp_pat
 
         welcome, resumed, frozen_at, episode = asyncio.run(scenario())
         assert welcome["resumed"] is True
-        # The server found the page gone after at most two keep-alive periods (1 s, 40 steps of
-        # 25 ms) and paused: the episode waited for the page, it did not play on unseen for 3 s
-        # (120 steps) until the page came back.
+        # The server found the page gone after at most two keep-alive periods (2 s, 80 steps of
+        # 25 ms) and paused: the episode waited for the page, it did not play on unseen for 5 s
+        # (200 steps, the whole episode) until the page came back.
         assert resumed.header["episode"] == episode
-        assert frozen_at <= resumed.step <= frozen_at + 60
+        assert frozen_at <= resumed.step <= frozen_at + 100
         runs, episodes, steps, _ = run_rows(server.db, token)
         (played,) = episodes[runs[0].id]
         assert played.pauses == 1 and played.outcome in ("terminated", "truncated")

@@ -60,9 +60,8 @@ def start_server(db_path: Path, **overrides: Any) -> LiveServer:
     ``db_path`` names the database: the SQLite file, or on a PostgreSQL run the database made
     for it (``tests.database``); a second server on the same path finds the first one's data.
     """
-    settings = Settings(
-        **database_settings(db_path), seed_demo=False, workers=2, grace_period=3.0, **overrides
-    )
+    defaults = {"seed_demo": False, "workers": 2, "grace_period": 3.0}
+    settings = Settings(**database_settings(db_path), **{**defaults, **overrides})
     app = create_app(settings)
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
