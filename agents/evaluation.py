@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -66,3 +67,18 @@ def evaluate(
         result.terminated.append(episode.outcome == "terminated")
         result.truncated.append(episode.outcome == "truncated")
     return result
+
+
+def greedy_returns(learner: Any, env: gym.Env, episodes: int, seed: int) -> list[float]:
+    """Returns of episodes played greedily by a bare value learner (anything with
+    ``values(obs)``, e.g. a ``DoubleDQN``) from env seeds ``seed``, ``seed + 1``, ..."""
+    returns = []
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        total, done = 0.0, False
+        while not done:
+            obs, reward, terminated, truncated, _ = env.step(int(np.argmax(learner.values(obs))))
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    return returns

@@ -154,18 +154,13 @@ def evaluate(dqn: DoubleDQN, episodes: int, seed: int) -> list[float]:
     """Returns of greedy episodes on fresh LunarLander-v3 environments."""
     import gymnasium as gym
 
+    from agents.evaluation import greedy_returns
+
     env = gym.make("LunarLander-v3")
-    returns = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(int(np.argmax(dqn.values(obs))))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    env.close()
-    return returns
+    try:
+        return greedy_returns(dqn, env, episodes, seed)
+    finally:
+        env.close()
 
 
 def lunar(args: argparse.Namespace) -> None:

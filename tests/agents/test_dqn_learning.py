@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from agents.evaluation import greedy_returns
 from agents.learners.dqn import DoubleDQN
 
 
@@ -17,20 +18,6 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
-
-
-def greedy_returns(dqn: DoubleDQN, env: gym.Env, episodes: int) -> list[float]:
-    """Returns of greedy episodes from fixed start seeds."""
-    returns = []
-    for i in range(episodes):
-        obs, _ = env.reset(seed=100 + i)
-        total, done = 0.0, False
-        while not done:
-            obs, reward, terminated, truncated, _ = env.step(int(np.argmax(dqn.values(obs))))
-            total += float(reward)
-            done = terminated or truncated
-        returns.append(total)
-    return returns
 
 
 def test_cartpole_balances_after_6000_steps():
@@ -52,7 +39,7 @@ def test_cartpole_balances_after_6000_steps():
         max_grad_norm=10.0,
         seed=0,
     )
-    untrained = np.mean(greedy_returns(dqn, env, 5))
+    untrained = np.mean(greedy_returns(dqn, env, 5, seed=100))
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=0)
     for step in range(steps):
@@ -62,7 +49,7 @@ def test_cartpole_balances_after_6000_steps():
         obs_next, reward, terminated, truncated, _ = env.step(action)
         dqn.update(obs, action, float(reward), obs_next, None, terminated)
         obs = env.reset()[0] if terminated or truncated else obs_next
-    trained = np.mean(greedy_returns(dqn, env, 10))
+    trained = np.mean(greedy_returns(dqn, env, 10, seed=100))
     assert untrained < 30
     assert trained >= 100, trained
     env.close()
