@@ -278,7 +278,9 @@ def test_a_veto_in_the_taxi_prevents_the_planned_step(live_server):
             env="taxi",
             algorithm="supervised_advice",
             hyperparameters={},
-            step_wait_ms=300,
+            # Slow enough that the late veto arrives before step 1 executes, which may end the
+            # episode (a taxi starts where its first step cannot, thesis 5.1).
+            step_wait_ms=1000,
             episodes_per_run=1,
             interaction_limit=20,
         ),
@@ -293,7 +295,7 @@ def test_a_veto_in_the_taxi_prevents_the_planned_step(live_server):
         veto = page.press("veto")
         ack = await page.wait_for(lambda m: m.get("id") == veto.id)
         replanned = await page.wait_paint(lambda p: p.step == 0 and p.seq > shown.seq)
-        await page.wait_paint(lambda p: p.step >= 2)
+        await page.wait_paint(lambda p: p.step == 1)
         page.send(
             {"type": "veto", "id": "late-veto", "t": page.browser_time() * 1000, "frame": shown.seq}
         )

@@ -49,8 +49,10 @@ def study(web_server: Any) -> str:
             interaction="feedback",
             hyperparameters={},
             # Slow enough that a veto reaches the server before its step is done, on a
-            # busy machine too.
-            step_wait_ms=1000,
+            # busy machine too, and that the keys are all pressed before the episode can end
+            # (a taxi starts where its first step cannot end it, thesis 5.1: the earliest end
+            # is 4 s in).
+            step_wait_ms=2000,
             countdown_s=0.5,
             interaction_limit="env",
         ),
