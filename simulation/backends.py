@@ -80,9 +80,24 @@ def run_local(
                 _drain(progress, on_episode, (queue.Empty,))
                 for future in done:
                     yield future.result()
-        finally:
-            for future in pending:
-                future.cancel()
+        except BaseException:
+            # Interrupted, or the caller stopped taking results: the jobs still running are
+            # stopped rather than awaited (their runs are computed again on resume).
+            _stop_workers(pool)
+            raise
+
+
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Cancel the queued jobs and terminate the processes running the others."""
+    pool.shutdown(wait=False, cancel_futures=True)
+    terminate = getattr(pool, "terminate_workers", None)  # Python 3.14
+    if terminate is not None:
+        terminate()
+        return
+    for process in list((pool._processes or {}).values()):
+        process.terminate()
+    for process in list((pool._processes or {}).values()):
+        process.join(timeout=5)
 
 
 class _EpisodeCounter:
