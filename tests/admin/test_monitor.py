@@ -20,10 +20,10 @@ from sqlalchemy import select
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed
 
-from server.admin import monitor_routes
+from server.admin import live_view
 from server.admin.accounts import create_admin
 from server.admin.deps import COOKIE
-from server.admin.monitor_routes import step_rate
+from server.admin.monitor import step_rate
 from server.db.models import Episode, Interaction, Participant, Step, TrainingRun
 from server.live.protocol import decode_frame
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
@@ -333,7 +333,7 @@ def test_a_viewer_that_never_reads_does_not_slow_the_participant(server, monkeyp
         while not released.is_set():
             await asyncio.sleep(0.05)
 
-    monkeypatch.setattr(monitor_routes.LiveView, "send", stuck)
+    monkeypatch.setattr(live_view.LiveView, "send", stuck)
     add_study(server.db, "stall", fast_condition(name="Stall", step_wait_ms=50))
     token = join_training(server.url, "stall")
     pid = participant_id(server, token)

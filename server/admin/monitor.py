@@ -1,0 +1,221 @@
+"""The live monitor's figures: every live session of this server process where it is.
+
+The monitor reads the live sessions of this process (``LiveHub.sessions``) on the event loop
+and adds from the database what the sessions do not keep: the participant's page and study, and
+the interactions committed in the current episode.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from collections import Counter
+from typing import Any
+
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from server.db.models import Interaction, Participant, Study
+from server.live.hub import LiveHub
+from server.live.scheduler import lateness_summary
+from server.live.session import EpisodeState, LiveSession
+from server.participants.service import current_page, participant_pages
+
+RATE_WINDOW = 5.0
+"""Seconds over which the monitor's step rate is measured."""
+
+
+def step_rate(steps: list[tuple[float, float]], now: float, window: float = RATE_WINDOW) -> float:
+    """Steps per second over the last ``window`` seconds, from (due, sent) times of the steps.
+
+    The steps sent in the window, counted from the deadline of the first of them up to
+    ``now``: a session that stalls shows its rate falling instead of keeping the last one, and
+    a late first step (the episode's start) does not make the rate look faster than the pace.
+    """
+    recent = sorted((due, sent) for due, sent in steps if now - window <= sent <= now)
+    if len(recent) < 2 or now <= recent[0][0]:
+        return 0.0
+    return (len(recent) - 1) / (now - recent[0][0])
+
+
+def step_times(ep: EpisodeState) -> list[tuple[float, float]]:
+    """When each step of the episode was due and when its first frame went out."""
+    return [
+        (due, first.t_sent)
+        for step, due in ep.due.items()
+        if (first := ep.screen.first_frame(step)) is not None
+    ]
+
+
+def episode_lateness(ep: EpisodeState) -> dict[str, float | None]:
+    """p50, p99 and max lateness (ms) of the episode's steps so far: sent minus due."""
+    late = [sent - due for due, sent in step_times(ep)]
+    if not late:
+        return {"p50": None, "p99": None, "max": None}
+    return lateness_summary(late)
+
+
+def ms(seconds: float | None) -> float | None:
+    """Seconds as milliseconds, None kept."""
+    return None if seconds is None else seconds * 1000.0
+
+
+def connection_health(session: LiveSession, loop_time: float) -> dict[str, Any]:
+    """The page's connection: state, grace left, round trips and the browser clock's offset."""
+    conn = session.connection
+    health: dict[str, Any] = {
+        "state": "connected",
+        "grace_left": None,
+        "rtt_min_ms": None,
+        "rtt_recent_ms": None,
+        "offset_ms": None,
+        "drift_ppm": None,
+    }
+    if not session.connected:
+        health["state"] = "reconnecting"
+        health["grace_left"] = session.grace_left(loop_time)
+        return health
+    sync = conn.sync
+    if not sync.synced:
+        health["state"] = "syncing"
+        return health
+    health.update(
+        rtt_min_ms=ms(sync.rtt_min),
+        rtt_recent_ms=ms(sync.recent_rtt),
+        offset_ms=ms(sync.offset()),
+        drift_ppm=sync.drift_ppm,
+    )
+    return health
+
+
+def session_figures(session: LiveSession, now: float, loop_time: float) -> dict[str, Any]:
+    """What the monitor shows of one live session, from the session itself."""
+    c, plan, ep = session.condition, session.plan, session.episode
+    frames = {"sent": 0, "shown": 0, "dropped": 0}
+    row: dict[str, Any] = {
+        "participant_id": session.participant.id,
+        "code": session.participant.code,
+        "condition": c.name,
+        "env": c.env,
+        "kinds": list(c.kinds),
+        "step_wait_ms": round(c.step_wait * 1000),
+        "phase": plan.kind if plan else None,
+        "run": plan.number if plan else None,
+        "runs": c.runs,
+        "episodes": plan.episodes if plan else c.episodes,
+        "episode": None,
+        "episode_id": None,
+        "step": None,
+        "running": False,
+        "seq": session.seq,
+        "step_rate": 0.0,
+        "lateness_p99_ms": None,
+        "frames": frames,
+        "connection": connection_health(session, loop_time),
+        "viewers": len(session.viewers),
+    }
+    if ep is not None:
+        screen = ep.screen
+        frames.update(sent=screen.sent, shown=screen.shown, dropped=screen.dropped)
+        row.update(
+            episode=ep.number,
+            episode_id=ep.episode_id,
+            step=ep.step,
+            running=ep.running,
+            step_rate=step_rate(step_times(ep), now),
+            lateness_p99_ms=episode_lateness(ep)["p99"],
+        )
+    return row
+
+
+# -- what the database adds ----------------------------------------------------------------------
+
+
+def interaction_counts(session: Session, episode_ids: list[int]) -> dict[int, Counter[str]]:
+    """Committed interactions per episode: accepted ones by kind (and good / bad), refused."""
+    counts: dict[int, Counter[str]] = {}
+    if not episode_ids:
+        return counts
+    query = (
+        select(
+            Interaction.episode_id,
+            Interaction.kind,
+            Interaction.value,
+            Interaction.accepted,
+            func.count(),
+        )
+        .where(Interaction.episode_id.in_(episode_ids))
+        .group_by(Interaction.episode_id, Interaction.kind, Interaction.value, Interaction.accepted)
+    )
+    for episode_id, kind, value, accepted, n in session.execute(query):
+        c = counts.setdefault(episode_id, Counter())
+        if not accepted:
+            c["refused"] += n
+            continue
+        c[kind] += n
+        if kind == "feedback":
+            c["good" if (value or 0) > 0 else "bad"] += n
+    return counts
+
+
+def watched_participants(
+    session: Session, participant_ids: list[int], episode_ids: list[int]
+) -> tuple[dict[int, dict[str, Any]], dict[int, Counter[str]]]:
+    """The participants' study, page and frame totals; the episodes' interaction counts."""
+    people: dict[int, dict[str, Any]] = {}
+    if participant_ids:
+        rows = session.execute(
+            select(Participant, Study.slug, Study.name)
+            .join(Study, Study.id == Participant.study_id)
+            .where(Participant.id.in_(participant_ids))
+        )
+        for participant, slug, name in rows:
+            people[participant.id] = {
+                "study": slug,
+                "study_name": name,
+                "page": {
+                    "index": participant.progress,
+                    "kind": current_page(participant).kind,
+                    "pages": len(participant_pages(participant)),
+                },
+                "frames_before": {
+                    "sent": participant.frames_sent,
+                    "shown": participant.frames_shown,
+                    "dropped": participant.frames_dropped,
+                },
+            }
+    return people, interaction_counts(session, episode_ids)
+
+
+async def live_rows(hub: LiveHub | None, db: Any) -> list[dict[str, Any]]:
+    """One row per live session of this server: the monitor's table."""
+    if hub is None:
+        return []
+    now, loop_time = hub.clock.now(), asyncio.get_running_loop().time()
+    rows = [session_figures(s, now, loop_time) for s in list(hub.sessions.values())]
+    people, counts = await db.run(
+        watched_participants,
+        [r["participant_id"] for r in rows],
+        [r["episode_id"] for r in rows if r["episode_id"] is not None],
+    )
+    for row in rows:
+        person = people.get(row["participant_id"], {})
+        before = person.pop("frames_before", {"sent": 0, "shown": 0, "dropped": 0})
+        row.update({"study": None, "study_name": None, "page": None}, **person)
+        # Episodes add their frames to the participant's totals when they end.
+        row["frames_total"] = {k: before[k] + row["frames"][k] for k in before}
+        c = counts.get(row["episode_id"], Counter())
+        row["interactions"] = {k: c[k] for k in ("feedback", "good", "bad", "advice", "veto")}
+        row["refused"] = c["refused"]
+        pid = row["participant_id"]
+        row["links"] = {
+            "live": f"/admin/live/{pid}",
+            "participant": f"/admin/participants/{pid}",
+            "replay": None if row["episode_id"] is None else f"/admin/replay/{row['episode_id']}",
+        }
+    rows.sort(key=lambda r: (r["study"] or "", r["code"]))
+    return rows
+
+
+def app_hub(app: Any) -> LiveHub | None:
+    """The app's live hub (None when the app runs without its lifespan, as in some tests)."""
+    return getattr(app.state, "hub", None)
