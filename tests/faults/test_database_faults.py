@@ -116,7 +116,8 @@ def test_a_failed_write_is_not_retried_blindly_and_says_why(tmp_path):
 @pytest.mark.sqlite_only
 def test_a_locked_database_delays_acks_and_loses_no_step(fault_server, caplog):
     caplog.set_level(logging.WARNING)
-    token = new_participant(fault_server, "locked", step_wait_ms=40, episodes_per_run=1)
+    # 100 ms steps: the episode (200 steps) outlasts the lock and the steps after it.
+    token = new_participant(fault_server, "locked", step_wait_ms=100, episodes_per_run=1)
     path = fault_server.app.state.settings.db_path
     steps_writer = fault_server.app.state.hub.writer
 

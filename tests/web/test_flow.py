@@ -51,8 +51,8 @@ def study(web_server: Any) -> str:
             # Slow enough that a veto reaches the server before its step is done, on a
             # busy machine too, and that the keys are all pressed before the episode can end
             # (a taxi starts where its first step cannot end it, thesis 5.1: the earliest end
-            # is 4 s in).
-            step_wait_ms=2000,
+            # is 12 s in). The run is finished early, so the slow steps cost no time.
+            step_wait_ms=6000,
             countdown_s=0.5,
             interaction_limit="env",
         ),
