@@ -12,7 +12,10 @@ measured too: a bare process keeping the same deadlines, once alone before the f
 starts and again during every measured window (*floor*); each row gives the share of steps, and of
 the floor's wake-ups, later than 10 ms. The pipelines: ``palette`` (the envs'
 index image as a palette PNG, the server's default) and ``baseline`` (gymnasium's ``render()`` and
-Pillow's PNG at default settings), measured in the same run.
+Pillow's PNG at default settings), measured in the same run; ``+deflate`` after a pipeline's name
+turns the WebSocket compression on (``ws_compression``, off by default). With ``--profile DIR``
+py-spy samples the server's event loop in every window and a line under each row says where its
+time went.
 
 Run: ``python benchmarks/serve.py`` (defaults: N = 10 20 30 40 50, 20 s each, both pipelines).
 """
@@ -24,6 +27,7 @@ import asyncio
 import math
 import os
 import random
+import shutil
 import signal
 import socket
 import subprocess
@@ -43,6 +47,7 @@ import numpy as np  # noqa: E402
 STEP_WAIT_MS = 68
 ADVICE_PROBABILITY = 0.05
 LATENESS_GOAL_MS = 10.0
+PIPELINES = ("palette", "baseline", "palette+deflate", "baseline+deflate")
 
 
 @dataclass
@@ -227,8 +232,13 @@ async def drive(
     seconds: float,
     server_pid: int,
     sample_every: float | None = None,
+    profile: Path | None = None,
 ) -> Window:
-    """Run the pages for ``warmup`` + ``seconds``; what they saw in the measured window."""
+    """Run the pages for ``warmup`` + ``seconds``; what they saw in the measured window.
+
+    With ``profile``, py-spy samples the server process (not its workers) over the window and
+    writes its stacks there (py-spy's raw format, one stack and its count a line).
+    """
     from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 
     pids = process_tree(server_pid)
@@ -256,6 +266,25 @@ async def drive(
         str(STEP_WAIT_MS / 1000),
         stdout=asyncio.subprocess.PIPE,
     )
+    spy = None
+    if profile is not None:
+        spy = await asyncio.create_subprocess_exec(
+            *py_spy(),
+            "record",
+            "--nonblocking",
+            "--rate",
+            "200",
+            "--duration",
+            str(int(seconds)),
+            "--format",
+            "raw",
+            "--output",
+            str(profile),
+            "--pid",
+            str(server_pid),
+            stdout=asyncio.subprocess.DEVNULL,
+            stderr=asyncio.subprocess.DEVNULL,
+        )
     t0 = time.time()
     cpu0, client0 = cpu_seconds(pids), time.process_time()
     samples = []
@@ -267,6 +296,8 @@ async def drive(
         await asyncio.sleep(seconds)
     t1 = time.time()
     out, _ = await probe.communicate()
+    if spy is not None:
+        await spy.wait()
     floor = [float(x) * 1000 for x in out.split()]
     cpu1, client1 = cpu_seconds(pids), time.process_time()
     rss = rss_mb(pids)
@@ -323,7 +354,12 @@ def lost_rows(db_path: Path, window: Window) -> tuple[int, int]:
 
 
 def measure(
-    pipeline: str, n: int, warmup: float, seconds: float, sample_every: float | None = None
+    pipeline: str,
+    n: int,
+    warmup: float,
+    seconds: float,
+    sample_every: float | None = None,
+    profile: Path | None = None,
 ) -> Result:
     """Start a server, run N pages, read the steps and events back."""
     import sqlite3
@@ -334,7 +370,8 @@ def measure(
         port = free_port()
         env = {
             **os.environ,
-            "COACHABLE_FRAME_PIPELINE": pipeline,
+            "COACHABLE_FRAME_PIPELINE": pipeline.removesuffix("+deflate"),
+            "COACHABLE_WS_COMPRESSION": str(pipeline.endswith("+deflate")).lower(),
             "COACHABLE_SEED_DEMO": "false",
             "PYTHONPATH": str(ROOT),
         }
@@ -358,7 +395,9 @@ def measure(
                     raise RuntimeError("the server did not start")
                 time.sleep(0.2)
             tokens = asyncio.run(join(base, n))
-            window = asyncio.run(drive(port, tokens, warmup, seconds, server.pid, sample_every))
+            window = asyncio.run(
+                drive(port, tokens, warmup, seconds, server.pid, sample_every, profile)
+            )
         finally:
             server.send_signal(signal.SIGINT)
             try:
@@ -397,6 +436,54 @@ def measure(
     )
 
 
+def py_spy() -> list[str]:
+    """The py-spy command (``pip install py-spy``, in the ``bench`` extra)."""
+    found = shutil.which("py-spy") or shutil.which("py-spy", path=str(Path(sys.executable).parent))
+    if found is None:
+        raise SystemExit("--profile needs py-spy: pip install 'coachable[bench]'")
+    return [found]
+
+
+PROFILE_GROUPS = (
+    ("compressing messages", ("PerMessageDeflate.encode",)),
+    ("sending frames", ("LiveSession._send_frame",)),
+    ("sending messages", ("Connection.send (", "Connection._send (")),
+    ("clock-sync pings", ("Connection._ping_loop", "Connection.ping (")),
+    ("reading the pages' messages", ("data_received", "LiveSession.receive")),
+    ("worker calls", ("server/live/workers.py",)),
+    ("the database", ("server/db/engine.py",)),
+    ("HTTP", ("httptools_impl.py", "h11_impl.py")),
+)
+"""What the event loop's time goes to: the first group one of whose marks is in a sampled stack
+takes the sample."""
+
+
+def profile_summary(path: Path) -> list[tuple[str, float]]:
+    """Shares of the event loop's samples by ``PROFILE_GROUPS``, idle apart. The event loop is
+    the main thread: every stack that does not start in a ``threading`` thread."""
+    counts: dict[str, int] = {}
+    total = 0
+    for line in path.read_text().splitlines():
+        stack, _, n = line.rpartition(" ")
+        frames = stack.split(";")
+        if frames[0].startswith("Thread._bootstrap"):
+            continue
+        total += int(n)
+        if frames[-1].startswith(("Runner.run (", "select (", "EpollSelector.select (")):
+            group = "idle"
+        else:
+            group = next(
+                (
+                    name
+                    for name, marks in PROFILE_GROUPS
+                    if any(mark in f for f in frames for mark in marks)
+                ),
+                "other",
+            )
+        counts[group] = counts.get(group, 0) + int(n)
+    return sorted(((g, 100 * c / max(total, 1)) for g, c in counts.items()), key=lambda x: -x[1])
+
+
 def print_machine_alone(seconds: float) -> None:
     """The probe's lateness before any server starts: what the machine allows at best."""
     alone = machine_alone(seconds)
@@ -415,12 +502,22 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=20.0, help="measured seconds per run")
     parser.add_argument("--warmup", type=float, default=3.0)
     parser.add_argument(
-        "--pipelines", nargs="+", default=["palette", "baseline"], choices=["palette", "baseline"]
+        "--pipelines",
+        nargs="+",
+        default=["palette", "baseline"],
+        choices=PIPELINES,
+        help="frame pipelines; +deflate: with the WebSocket compression on (off by default)",
     )
     parser.add_argument(
         "--keep-going",
         action="store_true",
         help="measure larger N even after a pipeline stopped holding",
+    )
+    parser.add_argument(
+        "--profile",
+        type=Path,
+        metavar="DIR",
+        help="sample the server's event loop with py-spy during each window; stacks in DIR",
     )
     args = parser.parse_args()
     print(
@@ -430,7 +527,7 @@ def main() -> None:
     print(f"load average at start: {os.getloadavg()[0]:.2f}")
     print_machine_alone(args.seconds)
     header = (
-        f"{'pipeline':<9} {'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'>10 ms %':>8} {'fps':>6} "
+        f"{'pipeline':<15} {'N':>3} {'p50 ms':>7} {'p99 ms':>7} {'>10 ms %':>8} {'fps':>6} "
         f"{'dropped':>7} {'CPU %/sess':>10} {'MB/sess':>8} {'client CPU %':>12} "
         f"{'floor p99':>9} {'floor >10 %':>11}  held"
     )
@@ -438,15 +535,22 @@ def main() -> None:
     results = []
     for pipeline in args.pipelines:
         for n in args.sessions:
-            r = measure(pipeline, n, args.warmup, args.seconds)
+            stacks = None
+            if args.profile is not None:
+                args.profile.mkdir(parents=True, exist_ok=True)
+                stacks = args.profile / f"{pipeline}-{n}.txt"
+            r = measure(pipeline, n, args.warmup, args.seconds, profile=stacks)
             results.append(r)
             print(
-                f"{r.pipeline:<9} {r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} "
+                f"{r.pipeline:<15} {r.sessions:>3} {r.p50:7.2f} {r.p99:7.2f} "
                 f"{r.late_share:8.2f} {r.fps:6.0f} {r.dropped:>7} {r.cpu_per_session:10.2f} "
                 f"{r.mb_per_session:8.2f} {r.client_cpu:12.1f} {r.floor_p99:9.2f} "
                 f"{r.floor_share:11.2f}  {'yes' if r.held else 'no'}",
                 flush=True,
             )
+            if stacks is not None and stacks.exists():
+                shares = ", ".join(f"{g} {share:.1f} %" for g, share in profile_summary(stacks))
+                print(f"    event loop ({stacks}): {shares}", flush=True)
             if not r.held and not args.keep_going:
                 break
     print()

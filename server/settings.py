@@ -53,6 +53,10 @@ class Settings(BaseSettings):
     """Seconds between two WebSocket pings (answered by the browser itself, even in a background
     tab); a page that has not answered one this long after it was sent is gone, though no close
     came (a network that went silent, a frozen page), and its session pauses."""
+    ws_compression: bool = False
+    """Compress WebSocket messages (permessage-deflate) when the browser offers it. Off: the
+    frames are PNGs already, and deflating them again on the event loop took 13 % of its time
+    at 40 sessions for 7 % fewer bytes on Mountain Car (docs/performance.md)."""
     ws_event_rate: float = Field(default=30.0, gt=0)
     """Events (feedback, advice, veto, reset, finish) per second a page may send, sustained.
     A person presses a few keys a second at most and the page ignores a held key's repeats, so
@@ -104,9 +108,11 @@ class Settings(BaseSettings):
 
     @property
     def websocket_options(self) -> dict[str, Any]:
-        """uvicorn's WebSocket settings: message size and the keep-alive that finds silent pages."""
+        """uvicorn's WebSocket settings: message size, the keep-alive that finds silent pages,
+        compression."""
         return {
             "ws_max_size": self.ws_max_size,
             "ws_ping_interval": self.ws_keepalive,
             "ws_ping_timeout": self.ws_keepalive,
+            "ws_per_message_deflate": self.ws_compression,
         }

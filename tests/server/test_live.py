@@ -4,15 +4,18 @@ from __future__ import annotations
 
 import asyncio
 import json
+import types
 
 from sqlalchemy import select
+from websockets.asyncio.client import connect
 
 from agents.agent import FusionAgent
 from agents.evaluation import evaluate
 from envs import make_env
 from server.db.models import Checkpoint, Episode, Interaction, Participant, Step, TrainingRun
+from server.live import store
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
-from tests.server.conftest import add_study, fast_condition, join_training
+from tests.server.conftest import add_study, fast_condition, join_training, start_server
 
 
 def run_rows(db, token):
@@ -54,7 +57,17 @@ def run_rows(db, token):
     return db.call(load)
 
 
-def test_oracle_participant_trains_mountain_car_and_the_agent_learns(live_server):
+def participant_id(db, token: str) -> int:
+    """The id of the participant with ``token``."""
+    return db.call(
+        lambda session: session.scalar(select(Participant.id).where(Participant.token == token))
+    )
+
+
+def test_oracle_participant_trains_mountain_car_and_the_agent_learns(live_server, monkeypatch):
+    # The runs' seed is fixed (it is random per run, and about one seed in two hundred leaves
+    # an episode of the last two short of the flag); the teacher's timing still varies.
+    monkeypatch.setattr(store, "secrets", types.SimpleNamespace(randbelow=lambda n: 1))
     add_study(live_server.db, "learn", fast_condition(episodes_per_run=5, familiarization=True))
     token = join_training(live_server.url, "learn")
 
@@ -121,7 +134,10 @@ def test_oracle_participant_trains_mountain_car_and_the_agent_learns(live_server
 
 
 def test_reload_mid_episode_resumes_with_no_gap_in_steps(live_server):
-    add_study(live_server.db, "reload", fast_condition(episodes_per_run=1, runs=1))
+    # 100 ms steps: the server sees the page go before it executes a step the page never saw.
+    add_study(
+        live_server.db, "reload", fast_condition(episodes_per_run=1, runs=1, step_wait_ms=100)
+    )
     token = join_training(live_server.url, "reload")
 
     async def scenario():
@@ -134,6 +150,8 @@ def test_reload_mid_episode_resumes_with_no_gap_in_steps(live_server):
         await second.open()
         welcome = await second.wait_type("welcome")
         resumed = await second.wait_paint(lambda p: True)
+        await second.wait_paint(lambda p: p.step >= resumed.step + 3)
+        second.send({"type": "finish", "t": second.browser_time() * 1000})
         await second.wait_type("training_end", timeout=60)
         await second.close()
         return first, second, welcome, before, resumed
@@ -146,7 +164,7 @@ def test_reload_mid_episode_resumes_with_no_gap_in_steps(live_server):
     assert resumed.header["episode"] == 1 and resumed.step in (last_before, last_before + 1)
     runs, episodes, steps, _ = run_rows(live_server.db, token)
     (episode,) = episodes[runs[0].id]
-    assert episode.pauses == 1 and episode.outcome in ("terminated", "truncated")
+    assert episode.pauses == 1 and episode.outcome == "finished"
     assert episode.reanchors >= 1  # the schedule starts again after the pause
     assert episode.lateness_p50 is not None and episode.lateness_max >= episode.lateness_p99
     assert [s.index for s in steps[episode.id]] == list(range(episode.steps))
@@ -161,7 +179,14 @@ def test_a_run_resumes_from_its_checkpoint_when_the_grace_period_is_over(live_se
         await first.open()
         await first.wait_paint(lambda p: p.header["episode"] == 2 and p.step >= 5, timeout=60)
         await first.close()
-        await asyncio.sleep(live_server.app.state.settings.grace_period + 1.0)
+        # The grace period runs out and the session ends (waiting, not timing: a late timer
+        # on a busy machine would let the second page back into the same session).
+        sessions = live_server.app.state.hub.sessions
+        pid = participant_id(live_server.db, token)
+        deadline = asyncio.get_running_loop().time() + 60
+        while pid in sessions:
+            assert asyncio.get_running_loop().time() < deadline, "the session never ended"
+            await asyncio.sleep(0.2)
         second = SimulatedPage(live_server.ws_url, token)
         await second.open()
         start = await second.wait_type("run_start")
@@ -319,3 +344,17 @@ def test_a_veto_in_the_taxi_prevents_the_planned_step(live_server):
     assert (first.planned, first.executed) == (vetoed, replanned.header["planned"])
     assert [(e.kind, e.accepted) for e in events] == [("veto", True), ("veto", False)]
     assert episode.vetoes == 1 and episode.refused == 1
+
+
+def test_messages_go_uncompressed_unless_the_settings_say_so(live_server, tmp_path):
+    async def extensions(url):
+        async with connect(url) as ws:  # offers permessage-deflate, as browsers do
+            return ws.response.headers.get("Sec-WebSocket-Extensions")
+
+    # Frames are PNGs already: deflating them again would cost the event loop for little.
+    assert asyncio.run(extensions(live_server.ws_url)) is None
+    compressed = start_server(tmp_path / "coachable.db", ws_compression=True)
+    try:
+        assert "permessage-deflate" in asyncio.run(extensions(compressed.ws_url))
+    finally:
+        compressed.stop()
