@@ -55,8 +55,8 @@ class Settings(BaseSettings):
     came (a network that went silent, a frozen page), and its session pauses."""
     ws_compression: bool = False
     """Compress WebSocket messages (permessage-deflate) when the browser offers it. Off: the
-    frames are PNGs already, and deflating them again on the event loop took 13 % of its time
-    at 40 sessions for 7 % fewer bytes on Mountain Car (docs/performance.md)."""
+    frames are PNGs already, and deflating them again took 17-20 % of the event loop's time at
+    40-50 sessions for 7 % fewer bytes on Mountain Car (docs/performance.md)."""
     ws_event_rate: float = Field(default=30.0, gt=0)
     """Events (feedback, advice, veto, reset, finish) per second a page may send, sustained.
     A person presses a few keys a second at most and the page ignores a held key's repeats, so
