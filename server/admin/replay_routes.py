@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 from server.admin.deps import CurrentAdmin
 from server.admin.replay import Recording, Replay, Replays, load_recording, timeline
 from server.admin.templates import page
+from server.admin.withdrawal import held_data
 from server.db.models import Condition, Episode, Participant, Study, TrainingRun
 from server.deps import DbDep
 from server.participants.service import current_page
@@ -149,11 +150,22 @@ async def found_participant(db: Any, participant_id: int) -> dict[str, Any]:
 
 @router.get("/admin/participants", include_in_schema=False)
 async def participants_page(
-    admin: CurrentAdmin, db: DbDep, study: Annotated[str | None, Query()] = None
+    admin: CurrentAdmin,
+    db: DbDep,
+    study: Annotated[str | None, Query()] = None,
+    withdrawn: Annotated[str | None, Query(max_length=16)] = None,
 ) -> Response:
-    """The participants, newest first, each linked to their runs and episodes."""
+    """The participants, newest first, each linked to their runs and episodes (``withdrawn``:
+    the code of a participant whose data was just deleted)."""
     rows = await db.run(participant_list, study)
-    return page("participants.html", admin=admin, participants=rows, study=study, shown=LISTED)
+    return page(
+        "participants.html",
+        admin=admin,
+        participants=rows,
+        study=study,
+        shown=LISTED,
+        withdrawn=withdrawn,
+    )
 
 
 @router.get("/api/admin/participants/{participant_id}")
@@ -166,7 +178,8 @@ async def api_participant(participant_id: int, admin: CurrentAdmin, db: DbDep) -
 async def participant_page(participant_id: int, admin: CurrentAdmin, db: DbDep) -> Response:
     """One participant's runs and episodes, each episode linked to its replay."""
     record = await found_participant(db, participant_id)
-    return page("participant.html", admin=admin, p=record)
+    held = await db.run(held_data, participant_id)
+    return page("participant.html", admin=admin, p=record, held=held, error=None)
 
 
 # -- replays -------------------------------------------------------------------------------------

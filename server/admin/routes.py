@@ -16,6 +16,7 @@ from server.admin import (
     monitor_routes,
     replay_routes,
     results_routes,
+    withdrawal_routes,
 )
 from server.admin.deps import CurrentAdmin
 from server.admin.templates import page
@@ -30,6 +31,7 @@ router.include_router(export_routes.router)
 router.include_router(design_routes.router)
 router.include_router(monitor_routes.router)
 router.include_router(replay_routes.router)
+router.include_router(withdrawal_routes.router)
 
 overview = APIRouter(tags=["admin"])
 

@@ -1,0 +1,97 @@
+"""Withdrawing a participant from the dashboard: the participant page's form and the API."""
+
+from __future__ import annotations
+
+import logging
+from typing import Annotated, Any
+from urllib.parse import urlencode
+
+from fastapi import APIRouter, Form, HTTPException, Query, Request
+from fastapi.responses import RedirectResponse, Response
+
+from server.admin.deps import CurrentAdmin
+from server.admin.monitor import app_hub
+from server.admin.replay_routes import found_participant
+from server.admin.templates import page
+from server.admin.withdrawal import Mismatch, held_data, withdraw
+from server.deps import DbDep
+
+router = APIRouter(tags=["admin"])
+log = logging.getLogger(__name__)
+
+TRAINING_NOW = (
+    "the participant is training right now; withdraw them once their session has ended "
+    "(the live monitor shows it)"
+)
+
+
+def training_now(request: Request, participant_id: int) -> bool:
+    """True while this server runs the participant's live session."""
+    hub = app_hub(request.app)
+    return hub is not None and participant_id in hub.sessions
+
+
+async def withdrawn(
+    request: Request, admin: Any, db: Any, participant_id: int, code: str
+) -> dict[str, Any]:
+    """Delete the participant's data; HTTPException 404 / 409, ``Mismatch`` for a wrong code."""
+    if training_now(request, participant_id):
+        raise HTTPException(409, TRAINING_NOW)
+    try:
+        result = await db.run(withdraw, participant_id, code)
+    except LookupError as err:
+        raise HTTPException(404, str(err)) from None
+    log.info(
+        "participant %s of study %s withdrawn by %s: %s",
+        result["code"],
+        result["study"],
+        admin.username,
+        ", ".join(f"{n} {name}" for name, n in result["deleted"].items()),
+    )
+    return result
+
+
+async def participant_page_with(
+    db: Any, admin: Any, participant_id: int, error: str, status_code: int
+) -> Response:
+    record = await found_participant(db, participant_id)
+    held = await db.run(held_data, participant_id)
+    return page(
+        "participant.html", status_code=status_code, admin=admin, p=record, held=held, error=error
+    )
+
+
+@router.post("/admin/participants/{participant_id}/withdraw", include_in_schema=False)
+async def withdraw_form(
+    participant_id: int,
+    request: Request,
+    admin: CurrentAdmin,
+    db: DbDep,
+    code: Annotated[str, Form()] = "",
+) -> Response:
+    """Delete the participant's data once the researcher typed their code; back to the list."""
+    try:
+        result = await withdrawn(request, admin, db, participant_id, code)
+    except Mismatch as err:
+        return await participant_page_with(db, admin, participant_id, str(err), 400)
+    except HTTPException as err:
+        if err.status_code != 409:
+            raise
+        return await participant_page_with(db, admin, participant_id, err.detail, 409)
+    query = urlencode({"study": result["study"], "withdrawn": result["code"]})
+    return RedirectResponse(f"/admin/participants?{query}", status_code=303)
+
+
+@router.delete("/api/admin/participants/{participant_id}")
+async def api_withdraw(
+    participant_id: int,
+    request: Request,
+    admin: CurrentAdmin,
+    db: DbDep,
+    code: Annotated[str, Query(description="the participant's code, to confirm")],
+) -> dict[str, Any]:
+    """Delete a participant and all their data (a withdrawal); the rows deleted, by kind."""
+    try:
+        return await withdrawn(request, admin, db, participant_id, code)
+    except Mismatch as err:
+        raise HTTPException(400, str(err)) from None
