@@ -18,6 +18,7 @@ from coachable import (
     serve_command,
     simulate_command,
     sweep_command,
+    withdraw_command,
 )
 
 Command = tuple[str, str, Callable[[argparse.ArgumentParser], None], Callable[..., int]]
@@ -77,6 +78,12 @@ COMMANDS: list[Command] = [
         "play the pending evaluations of the learned models (coachable evaluate --study SLUG)",
         evaluate_command.add_arguments,
         evaluate_command.run,
+    ),
+    (
+        "withdraw",
+        "delete a participant who withdrew, with all their data (coachable withdraw STUDY CODE)",
+        withdraw_command.add_arguments,
+        withdraw_command.run,
     ),
 ]
 

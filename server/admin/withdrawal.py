@@ -56,6 +56,18 @@ def _tables(participant_id: int) -> list[tuple[str, Any, Any]]:
     ]
 
 
+def participant_by_code(session: Session, slug: str, code: str) -> int:
+    """The id of the participant of study ``slug`` with ``code``; LookupError if none."""
+    found = session.scalar(
+        select(Participant.id)
+        .join(Study, Study.id == Participant.study_id)
+        .where(Study.slug == slug, Participant.code == code.strip().upper())
+    )
+    if found is None:
+        raise LookupError(f"no participant {code.strip().upper()!r} in study {slug!r}")
+    return found
+
+
 def held_data(session: Session, participant_id: int) -> dict[str, int]:
     """How many rows of each kind the participant's data has."""
     return {

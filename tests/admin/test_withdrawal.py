@@ -8,8 +8,10 @@ import logging
 import httpx
 from sqlalchemy import func, select
 
+from coachable.cli import main
 from server.admin.accounts import create_admin
-from server.admin.withdrawal import held_data
+from server.admin.withdrawal import held_data, participant_by_code
+from server.db.engine import Database
 from server.db.models import (
     Checkpoint,
     Episode,
@@ -21,8 +23,9 @@ from server.db.models import (
     TrainingRun,
 )
 from server.live.sim_client import SimulatedPage
-from tests.admin.conftest import PASSWORD, USERNAME, form_csrf
+from tests.admin.conftest import PASSWORD, USERNAME, form_csrf, make_app
 from tests.admin.seed import seed_study
+from tests.database import database_arg
 from tests.server.conftest import add_study, fast_condition, join_training, start_server
 
 TABLES = {
@@ -180,3 +183,32 @@ def test_a_participant_training_now_is_not_withdrawn_until_their_session_ends(tm
         assert server.db.call(held_data, pid) == dict.fromkeys(done.json()["deleted"], 0)
     finally:
         server.stop()
+
+
+def test_the_withdraw_command_deletes_by_study_and_code(tmp_path, capsys):
+    path = tmp_path / "withdraw.db"
+    app = make_app(path)
+    db = app.state.db
+    seed_study(db)
+    pid = db.call(participant_by_code, "results", "RESU0002")
+    held = db.call(held_data, pid)
+    before = totals(db)
+    db.close()
+    where = ["--db", database_arg(path)]
+
+    assert main(["withdraw", "results", "resu0002", "--dry-run", *where]) == 0
+    assert capsys.readouterr().out.startswith("would delete participant RESU0002 and 72 steps, ")
+    assert main(["withdraw", "results", "RESU0009", *where]) == 2
+    assert "no participant 'RESU0009' in study 'results'" in capsys.readouterr().err
+    assert main(["withdraw", "other", "RESU0002", *where]) == 2
+    db = Database(app.state.settings.url)
+    try:
+        assert totals(db) == before
+        assert main(["withdraw", "results", "RESU0002", *where]) == 0
+        out = capsys.readouterr().out
+        assert out.startswith("deleted participant RESU0002 of results and 72 steps, ")
+        assert f"{held['interactions']} interactions" in out
+        assert db.call(held_data, pid) == dict.fromkeys(held, 0)
+        assert totals(db)[Participant] == before[Participant] - 1
+    finally:
+        db.close()

@@ -1,0 +1,55 @@
+"""``coachable withdraw STUDY CODE``: delete a participant who withdrew, with all their data.
+
+The same as the participant page's *Withdraw* in the dashboard, for a lab that works from the
+command line. The participant should not be training at the time: a server running their
+session could not store what follows and would tell their page so.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from coachable.serve_command import add_database_option, settings_from
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``coachable withdraw``."""
+    parser.add_argument("study", help="the study's link name (slug)")
+    parser.add_argument("code", help="the participant's anonymous code, from their forms")
+    parser.add_argument(
+        "--dry-run", action="store_true", help="say what would be deleted, delete nothing"
+    )
+    add_database_option(parser)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Delete the participant's rows; print how many of each kind went."""
+    from server.admin.withdrawal import held_data, participant_by_code, withdraw
+    from server.db.engine import Database
+    from server.db.migrate import prepare
+
+    settings = settings_from(args)
+    prepare(settings.url, settings.embedded)
+    db = Database(settings.url)
+    try:
+        try:
+            participant_id = db.call(participant_by_code, args.study, args.code)
+        except LookupError as err:
+            raise ValueError(str(err)) from None
+        if args.dry_run:
+            held = db.call(held_data, participant_id)
+            print(f"would delete participant {args.code.strip().upper()} and {listing(held)}")
+            return 0
+        result = db.call(withdraw, participant_id, args.code)
+    finally:
+        db.close()
+    print(
+        f"deleted participant {result['code']} of {result['study']} and "
+        f"{listing(result['deleted'])}"
+    )
+    return 0
+
+
+def listing(counts: dict[str, int]) -> str:
+    """``72 steps, 30 interactions, ...``."""
+    return ", ".join(f"{n} {name}" for name, n in counts.items())
