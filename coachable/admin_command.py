@@ -6,7 +6,7 @@ import argparse
 import getpass
 import sys
 
-from coachable.serve_command import add_database_option, settings_from
+from coachable.serve_command import add_database_option, settings_from, study_database
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,16 +34,10 @@ def read_password(from_stdin: bool) -> str:
 def run(args: argparse.Namespace) -> int:
     """Create the account in the study database (migrating the embedded file first)."""
     from server.admin.accounts import create_admin
-    from server.db.engine import Database
-    from server.db.migrate import prepare
 
     settings = settings_from(args)
     password = read_password(args.password_stdin)
-    prepare(settings.url, settings.embedded)
-    db = Database(settings.url)
-    try:
+    with study_database(settings) as db:
         db.call(create_admin, args.username, password)
-    finally:
-        db.close()
     print(f"created dashboard account {args.username.strip()!r}")
     return 0

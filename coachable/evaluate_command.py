@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from coachable.serve_command import add_database_option, settings_from
+from coachable.serve_command import add_database_option, settings_from, study_database
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,15 +27,10 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     from server.analysis.data import study_by_slug
-    from server.db.engine import Database
-    from server.db.migrate import prepare
     from server.evaluation.queue import pending_jobs, requeue_running, retry_failed
     from server.evaluation.worker import run_pending
 
-    settings = settings_from(args)
-    prepare(settings.url, settings.embedded)
-    db = Database(settings.url)
-    try:
+    with study_database(settings_from(args)) as db:
         study_id = None
         if args.study is not None:
             study = db.call(study_by_slug, args.study)
@@ -49,7 +44,5 @@ def run(args: argparse.Namespace) -> int:
             print(f"queued again: {requeued} left running, {retried} failed")
         with tqdm(total=sum(n for _, n in jobs), unit="episode", desc="evaluating") as bar:
             outcome = run_pending(db, study_id, on_episodes=lambda _job, n: bar.update(n))
-    finally:
-        db.close()
     print(f"evaluated {outcome['done']} runs, {outcome['failed']} failed")
     return 1 if outcome["failed"] else 0

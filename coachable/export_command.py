@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from coachable.serve_command import add_database_option, settings_from
+from coachable.serve_command import add_database_option, settings_from, study_database
 
 MINARI_FOLDER = "minari"
 """The folder under ``--out`` that holds the Minari datasets (``MINARI_DATASETS_PATH``)."""
@@ -27,8 +27,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write ``<table>.csv`` and ``<table>.json`` for every table of the study."""
-    from server.db.engine import Database
-    from server.db.migrate import prepare
     from server.export.minari import MinariUnavailable, export_minari, minari_format
     from server.export.tables import tables_for_slug, write_export
 
@@ -38,12 +36,8 @@ def run(args: argparse.Namespace) -> int:
             minari_format()
         except MinariUnavailable as err:
             raise ValueError(f"minari: {err}") from None
-    prepare(settings.url, settings.embedded)
-    db = Database(settings.url)
-    try:
+    with study_database(settings) as db:
         tables = db.call(tables_for_slug, args.study)
-    finally:
-        db.close()
     if tables is None:
         raise ValueError(f"study: no study called {args.study!r}")
     written = write_export(args.out, tables)

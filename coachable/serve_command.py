@@ -3,10 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
+from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from server.settings import Settings
+
+if TYPE_CHECKING:
+    from server.db.engine import Database
 
 
 def add_database_option(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +36,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="worker processes for the live sessions (default: one per core)",
     )
+
+
+@contextlib.contextmanager
+def study_database(settings: Settings) -> Iterator[Database]:
+    """The study database of ``settings``, migrated first if it is the embedded file; closed
+    at the end."""
+    from server.db.engine import Database
+    from server.db.migrate import prepare
+
+    prepare(settings.url, settings.embedded)
+    db = Database(settings.url)
+    try:
+        yield db
+    finally:
+        db.close()
 
 
 def settings_from(args: argparse.Namespace) -> Settings:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from coachable.serve_command import add_database_option, settings_from
+from coachable.serve_command import add_database_option, settings_from, study_database
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -25,13 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Delete the participant's rows; print how many of each kind went."""
     from server.admin.withdrawal import held_data, participant_by_code, withdraw
-    from server.db.engine import Database
-    from server.db.migrate import prepare
 
-    settings = settings_from(args)
-    prepare(settings.url, settings.embedded)
-    db = Database(settings.url)
-    try:
+    with study_database(settings_from(args)) as db:
         try:
             participant_id = db.call(participant_by_code, args.study, args.code)
         except LookupError as err:
@@ -41,8 +36,6 @@ def run(args: argparse.Namespace) -> int:
             print(f"would delete participant {args.code.strip().upper()} and {listing(held)}")
             return 0
         result = db.call(withdraw, participant_id, args.code)
-    finally:
-        db.close()
     print(
         f"deleted participant {result['code']} of {result['study']} and "
         f"{listing(result['deleted'])}"
