@@ -71,6 +71,7 @@ def test_forty_gradient_steps_match_stable_baselines3(max_grad_norm: float):
         model.train(gradient_steps=1, batch_size=BATCH)
         ours.train_on(batch)
     pairs = zip(ours.net.layers.parameters(), model.q_net.q_net.parameters(), strict=True)
-    assert max(float((a - b).abs().max()) for a, b in pairs) < 1e-5
+    assert max(float((a - b).detach().abs().max()) for a, b in pairs) < 1e-5
     moved = zip(ours.net.parameters(), initial, strict=True)
-    assert max(float((a - b).abs().max()) for a, b in moved) > 1e-2  # 40 steps of about 1e-3
+    # 40 steps of about 1e-3
+    assert max(float((a - b).detach().abs().max()) for a, b in moved) > 1e-2
