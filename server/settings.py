@@ -111,7 +111,9 @@ class Settings(BaseSettings):
         """uvicorn's WebSocket settings: message size, the keep-alive that finds silent pages,
         compression."""
         return {
-            "ws_max_size": self.ws_max_size,
+            # The server refuses messages over ws_max_size itself, with a closing handshake;
+            # the WebSocket layer cuts only what is far beyond (server/live/connection.py).
+            "ws_max_size": 16 * self.ws_max_size,
             "ws_ping_interval": self.ws_keepalive,
             "ws_ping_timeout": self.ws_keepalive,
             "ws_per_message_deflate": self.ws_compression,

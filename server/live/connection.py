@@ -43,6 +43,7 @@ log = logging.getLogger(__name__)
 
 CLOSE_NORMAL = 1000
 CLOSE_POLICY = 1008
+CLOSE_TOO_BIG = 1009
 """WebSocket close code for a page that broke the protocol or may not train now."""
 CLOSE_REPLACED = 4001
 """Another page of the same participant took over."""
@@ -259,11 +260,33 @@ def _drop_result(task: asyncio.Task[object]) -> None:
         log.warning("sending to a page failed: %s", task.exception())
 
 
-async def _first_text(websocket: WebSocket) -> str:
+class TooBig(Exception):
+    """A message larger than ``ws_max_size``; the socket closes with 1009 and this reason."""
+
+
+def _check_size(message: dict[str, Any], limit: int) -> None:
+    """``TooBig`` if the received ``message`` holds more than ``limit`` bytes.
+
+    The server checks the limit itself, on whole messages, and closes with a closing handshake:
+    the WebSocket layer's own limit (16 times this, ``Settings.websocket_options``) cuts the
+    connection while the message still streams in, and a sender still writing may then never
+    read why.
+    """
+    text, data = message.get("text"), message.get("bytes")
+    if text is not None:
+        size = len(text) if len(text) * 4 <= limit else len(text.encode())
+    else:
+        size = len(data or b"")
+    if size > limit:
+        raise TooBig(f"a message of {size} bytes exceeds the limit of {limit} bytes")
+
+
+async def _first_text(websocket: WebSocket, limit: int) -> str:
     """The page's first message, which must be JSON text (the hello)."""
     message = await websocket.receive()
     if message["type"] == "websocket.disconnect":
         raise WebSocketDisconnect(message.get("code", CLOSE_NORMAL))
+    _check_size(message, limit)
     text = message.get("text")
     if text is None:
         raise ProtocolError("not_hello", "the first message must be a hello, as JSON text")
@@ -278,7 +301,9 @@ async def live_endpoint(websocket: WebSocket, hub: LiveHub) -> None:
     session = None
     try:
         try:
-            text = await asyncio.wait_for(_first_text(websocket), settings.hello_timeout)
+            text = await asyncio.wait_for(
+                _first_text(websocket, settings.ws_max_size), settings.hello_timeout
+            )
             hello = parse_browser_message(text)
             if not isinstance(hello, Hello):
                 raise ProtocolError("not_hello", "the first message must be a hello")
@@ -298,6 +323,7 @@ async def live_endpoint(websocket: WebSocket, hub: LiveHub) -> None:
             received = hub.clock.now()
             if message["type"] == "websocket.disconnect":
                 break
+            _check_size(message, settings.ws_max_size)
             text = message.get("text")
             if text is None:
                 refusal = ErrorMessage(code="bad_message", message="send JSON text, not binary")
@@ -312,6 +338,8 @@ async def live_endpoint(websocket: WebSocket, hub: LiveHub) -> None:
                 session.receive(parsed, received, conn)
             else:
                 session.rate_limited()
+    except TooBig as err:
+        conn.shut(CLOSE_TOO_BIG, str(err))
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:

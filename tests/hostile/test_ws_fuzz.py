@@ -68,6 +68,7 @@ FUZZ = settings(
     max_examples=EXAMPLES,
     deadline=None,
     database=None,
+    derandomize=True,  # the same examples every run: a failure in CI reproduces anywhere
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 
@@ -307,12 +308,15 @@ def test_a_malformed_message_gets_an_error_with_a_code(arena, bystander_progress
 
 
 @given(size=st.integers(1, 100_000), binary=st.booleans())
-@settings(max_examples=8, deadline=None, database=None)
+@settings(max_examples=8, deadline=None, database=None, derandomize=True)
 def test_an_oversized_message_closes_the_socket_with_1009_and_a_reason(arena, size, binary):
     data = b"\x00" * (arena.max_size + size) if binary else "x" * (arena.max_size + size)
     answer = arena.fuzzed.send(data)
     assert answer.message is None
-    assert answer.close_code == 1009 and answer.close_reason
+    assert answer.close_code == 1009
+    size = len(data)
+    limit = arena.max_size
+    assert answer.close_reason == f"a message of {size} bytes exceeds the limit of {limit} bytes"
     # The participant comes back: the session resumes where it was.
     welcome = arena.fuzzed.open()
     assert welcome["resumed"] is True
@@ -337,7 +341,13 @@ FIRST = st.one_of(
 
 
 @given(data=FIRST)
-@settings(max_examples=30, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+@settings(
+    max_examples=30,
+    deadline=None,
+    database=None,
+    derandomize=True,
+    suppress_health_check=list(HealthCheck),
+)
 def test_a_bad_first_message_is_refused_and_the_socket_closed_with_1008(arena, data):
     page = RawPage(arena.server.ws_url, arena.token)
     page.connect()
