@@ -36,9 +36,11 @@ def study(web_server: Any) -> str:
         SLUG,
         fast_condition(
             name="Mountain Car advice",
-            # 200 steps of 100 ms: an episode outlasts a reload on a busy machine, and the
-            # message between episodes stays up long enough to be seen.
-            step_wait_ms=100,
+            # 200 steps of 250 ms: episode 1 outlasts the keys, the reload and the reset on a
+            # busy machine (at 100 ms it once ended by itself first, and the reset, pressed
+            # between episodes, was refused), and the message between episodes stays up long
+            # enough to be seen. No step is waited for: the run is reset and finished early.
+            step_wait_ms=250,
             familiarization=True,
             countdown_s=3.0,
         ),
@@ -92,6 +94,21 @@ def train_mountain_car(flow: Flow) -> None:
     page.keyboard.press("ArrowLeft")
     page.once("dialog", lambda dialog: dialog.accept())
     page.get_by_test_id("finish").click()  # finish the run early
+
+
+def training_page_state(page: Any) -> str:
+    """What the training page shows (for a failure's message): HUD, banner, message, last
+    reply, and whether its buttons are enabled."""
+    parts = []
+    for selector in ("#phase", "#hud-episode", "#hud-left", "#banner", "#message", "#sent"):
+        node = page.locator(selector)
+        if node.count():
+            hidden = " (hidden)" if not node.first.is_visible() else ""
+            parts.append(f"{selector}{hidden}: {node.first.inner_text()!r}")
+    buttons = page.locator("button.interact")
+    enabled = [buttons.nth(i).is_enabled() for i in range(buttons.count())]
+    parts.append(f"interact buttons enabled: {enabled}")
+    return "\n".join(parts)
 
 
 def t_action(lang: str, name: str) -> str:
@@ -160,7 +177,11 @@ def go_through(browser: Any, base_url: str, lang: str, pid: str) -> str:
         assert t(lang, "instructions.part", i=part, n=2) in page.inner_text("main")
         flow.shot(f"instructions-{part}")
         flow.submit()
-        train(flow)
+        try:
+            train(flow)
+        except Exception as err:
+            shown = training_page_state(page)
+            raise AssertionError(f"training part {part}: {err}\n{shown}") from err
         flow.heading(form_title("impression", lang))
         flow.shot(f"impression-{part}")
         page.locator("#in-impression").fill(f"{lang} impression {part}")
