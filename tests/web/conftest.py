@@ -23,8 +23,10 @@ CHROMIUM_ARGS = [
 
 @pytest.fixture(scope="module")
 def web_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    """One study server with a fresh database for the module."""
-    running = start_server(tmp_path_factory.mktemp("web") / "coachable.db")
+    """One study server with a fresh database for the module. Its grace period is long: a
+    reload the tests make is a pause of the episode, even where a busy machine takes seconds to
+    load the page again (the grace period's expiry is tested in tests/server)."""
+    running = start_server(tmp_path_factory.mktemp("web") / "coachable.db", grace_period=30.0)
     yield running
     running.stop()
 
