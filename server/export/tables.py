@@ -29,7 +29,9 @@ from server.evaluation.queue import FIRST_SEED
 
 Row = dict[str, Any]
 SECRET = {"token"}
-"""Columns never exported: the participant's token opens their session."""
+"""Columns never exported: the participant's token (its hash, since migration 0006)."""
+FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
+"""What makes a spreadsheet read a CSV cell as a formula (OWASP's "CSV injection")."""
 
 
 def columns(model: Any) -> list[Any]:
@@ -44,40 +46,73 @@ def rows(session: Session, model: Any, query: Callable[[Select[Any]], Select[Any
     return [dict(zip([c.name for c in cols], r, strict=True)) for r in session.execute(statement)]
 
 
+ANSWER_COLUMNS = [
+    "response_id",
+    "participant_id",
+    "questionnaire",
+    "page",
+    "condition_id",
+    "question",
+    "answer",
+]
+EVALUATION_EPISODE_COLUMNS = [
+    "evaluation_id",
+    "run_id",
+    "model",
+    "episode",
+    "seed",
+    "return",
+    "success",
+]
+
+
 def answer_rows(responses: list[Row]) -> list[Row]:
     """One row per answered question (the tidy form of the questionnaire responses)."""
     tidy = []
     for r in responses:
         for question, answer in r["answers"].items():
-            tidy.append(
-                {
-                    "response_id": r["id"],
-                    "participant_id": r["participant_id"],
-                    "questionnaire": r["name"],
-                    "page": r["page"],
-                    "condition_id": r["condition_id"],
-                    "question": question,
-                    "answer": answer,
-                }
-            )
+            values = (r["id"], r["participant_id"], r["name"], r["page"], r["condition_id"])
+            tidy.append(dict(zip(ANSWER_COLUMNS, (*values, question, answer), strict=True)))
     return tidy
 
 
 def evaluation_episode_rows(evaluations: list[Row]) -> list[Row]:
     """One row per evaluation episode played (the tidy form of the evaluations' returns)."""
     return [
-        {
-            "evaluation_id": e["id"],
-            "run_id": e["run_id"],
-            "model": e["model"],
-            "episode": i + 1,
-            "seed": FIRST_SEED + i,
-            "return": ret,
-            "success": success,
-        }
+        dict(
+            zip(
+                EVALUATION_EPISODE_COLUMNS,
+                (e["id"], e["run_id"], e["model"], i + 1, FIRST_SEED + i, ret, success),
+                strict=True,
+            )
+        )
         for e in evaluations
         for i, (ret, success) in enumerate(zip(e["returns"], e["successes"], strict=False))
     ]
+
+
+TABLE_MODELS: dict[str, Any] = {
+    "studies": Study,
+    "conditions": Condition,
+    "participants": Participant,
+    "questionnaire_responses": QuestionnaireResponse,
+    "runs": TrainingRun,
+    "episodes": Episode,
+    "steps": Step,
+    "interactions": Interaction,
+    "evaluations": Evaluation,
+}
+
+
+def table_columns(name: str, table: list[Row]) -> list[str]:
+    """The header of table ``name``: known even when the table has no row."""
+    if name in TABLE_MODELS:
+        return [c.name for c in columns(TABLE_MODELS[name])]
+    if name == "questionnaire_answers":
+        return ANSWER_COLUMNS
+    if name == "evaluation_episodes":
+        return EVALUATION_EPISODE_COLUMNS
+    return list(table[0]) if table else []
 
 
 def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
@@ -113,21 +148,32 @@ def plain(value: Any) -> Any:
     return value.isoformat() if isinstance(value, datetime) else value
 
 
+def inert(text: str) -> str:
+    """Text a spreadsheet shows as text: a ``'`` before what would start a formula.
+
+    Any string that starts with ``= + - @``, a tab or a carriage return, "-5" too: a string
+    is what a participant typed, and a number answer is stored as a number, which stays one.
+    """
+    return "'" + text if text.startswith(FORMULA_STARTS) else text
+
+
 def cell(value: Any) -> Any:
-    """A CSV cell: lists and dicts as JSON, None empty."""
+    """A CSV cell: lists and dicts as JSON, None empty, strings never a formula."""
     if isinstance(value, (list, dict)):
         return json.dumps(value)
     if value is None:
         return ""
-    return plain(value)
+    value = plain(value)
+    return inert(value) if isinstance(value, str) else value
 
 
-def to_csv(table: list[Row]) -> str:
-    """The rows as CSV with a header (an empty table is an empty file)."""
-    if not table:
-        return ""
+def to_csv(table: list[Row], header: list[str] | None = None) -> str:
+    """The rows as CSV under ``header`` (default: the first row's keys), written even when
+    there is no row, so that every file reads as a table. Lines end in CRLF (RFC 4180), so a
+    cell with a carriage return of its own is quoted and reads back whole."""
+    fieldnames = header if header is not None else (list(table[0]) if table else [])
     buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=list(table[0]), lineterminator="\n")
+    writer = csv.DictWriter(buffer, fieldnames=fieldnames, lineterminator="\r\n")
     writer.writeheader()
     writer.writerows({k: cell(v) for k, v in r.items()} for r in table)
     return buffer.getvalue()
@@ -142,7 +188,7 @@ def export_files(tables: dict[str, list[Row]]) -> dict[str, str]:
     """File name → text: ``<table>.csv`` and ``<table>.json`` for every table."""
     files = {}
     for name, table in tables.items():
-        files[f"{name}.csv"] = to_csv(table)
+        files[f"{name}.csv"] = to_csv(table, table_columns(name, table))
         files[f"{name}.json"] = to_json(table)
     return files
 
