@@ -36,6 +36,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"would delete participant {args.code.strip().upper()} and {listing(held)}")
             return 0
         result = db.call(withdraw, participant_id, args.code)
+        db.checkpoint()  # a running server keeps the WAL open: truncate it now
     print(
         f"deleted participant {result['code']} of {result['study']} and "
         f"{listing(result['deleted'])}"

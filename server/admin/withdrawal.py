@@ -4,6 +4,11 @@ Participants are told their data is used anonymously; the anonymous code they co
 forms is what they give to withdraw. The researcher confirms by typing that code; then the
 participant's steps, interactions, episodes, checkpoints, evaluations, runs, questionnaire
 answers and the participant row go in one transaction. Files exported before stay as they are.
+
+SQLite zeroes deleted rows (``secure_delete``, server/db/engine.py), but a commit is first
+written to the WAL, whose older frames still hold the rows as they were: ``withdraw_now``
+truncates the WAL after the transaction, so that nothing of the participant is left in the
+database's files.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ from typing import Any
 from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
+from server.db.engine import Database
 from server.db.models import (
     Checkpoint,
     Episode,
@@ -101,3 +107,10 @@ def withdraw(session: Session, participant_id: int, code: str) -> dict[str, Any]
         deleted[name] = session.execute(delete(model).where(where)).rowcount
     session.execute(delete(Participant).where(Participant.id == participant_id))
     return {"code": participant.code, "study": slug, "deleted": deleted}
+
+
+async def withdraw_now(db: Database, participant_id: int, code: str) -> dict[str, Any]:
+    """``withdraw`` in a transaction, then the WAL truncated (the rows' last copies gone)."""
+    result = await db.run(withdraw, participant_id, code)
+    await db.run_checkpoint()
+    return result

@@ -13,7 +13,7 @@ from server.admin.deps import CurrentAdmin
 from server.admin.monitor import app_hub
 from server.admin.replay_routes import found_participant
 from server.admin.templates import page
-from server.admin.withdrawal import Mismatch, held_data, withdraw
+from server.admin.withdrawal import Mismatch, held_data, withdraw_now
 from server.deps import DbDep
 
 router = APIRouter(tags=["admin"])
@@ -38,7 +38,7 @@ async def withdrawn(
     if training_now(request, participant_id):
         raise HTTPException(409, TRAINING_NOW)
     try:
-        result = await db.run(withdraw, participant_id, code)
+        result = await withdraw_now(db, participant_id, code)
     except LookupError as err:
         raise HTTPException(404, str(err)) from None
     log.info(

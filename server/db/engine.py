@@ -5,6 +5,12 @@ SQLite allows one writer at a time; a single database thread serialises the serv
 SQLite runs in WAL mode with ``synchronous=FULL``: a commit is on disk when it returns, which is
 what lets the server acknowledge an interaction only after committing it.
 
+The file holds the participants' data, so it is created readable by the server's user only
+(0600), and so are the WAL and shared-memory files SQLite creates beside it (it gives them the
+database file's mode); an older file's are set to 0600 when it is opened. ``secure_delete``
+overwrites deleted rows with zeros, and a withdrawal truncates the WAL afterwards
+(``checkpoint``), so a withdrawn participant's data is not left in the file's free pages.
+
 Another process may still hold the lock (a backup, a researcher's query). SQLite waits
 ``busy_timeout`` seconds for it; a transaction that still fails because of a lock or a conflict
 was rolled back whole, so it is safe to run again and is retried ``retries`` times with
@@ -15,15 +21,18 @@ backoff. Whatever fails for good comes out of ``Database.run`` as a ``StorageErr
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import json
 import logging
+import os
 import sqlite3
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 from typing import Any, TypeVar
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import sessionmaker
 
@@ -78,10 +87,44 @@ in a JSON value, so SQLite refuses them too (``ValueError``) rather than keep wh
 could not."""
 
 
+SQLITE_SIDE_FILES = ("", "-wal", "-shm", "-journal")
+"""The database file and the files SQLite keeps beside it."""
+PRIVATE_MODE = 0o600
+
+
+def sqlite_file(url: str) -> Path | None:
+    """The file of a SQLite ``url``; None for another database or an in-memory one."""
+    if not url.startswith("sqlite"):
+        return None
+    from sqlalchemy.engine import make_url
+
+    name = make_url(url).database
+    return None if not name or name == ":memory:" else Path(name)
+
+
+def protect_sqlite_file(url: str) -> None:
+    """Create the SQLite file of ``url`` readable by its owner only, or make an existing one
+    and its WAL, shared-memory and journal files so (another database: nothing)."""
+    path = sqlite_file(url)
+    if path is None:
+        return
+    if not path.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # An empty file is a valid new database; O_EXCL: never open one that appeared meanwhile.
+        with contextlib.suppress(FileExistsError):
+            os.close(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, PRIVATE_MODE))
+    for suffix in SQLITE_SIDE_FILES:
+        side = path.with_name(path.name + suffix)
+        with contextlib.suppress(FileNotFoundError):
+            if side.stat().st_mode & 0o777 != PRIVATE_MODE:
+                os.chmod(side, PRIVATE_MODE)
+
+
 def make_engine(url: str, busy_timeout: float = 10.0) -> Engine:
-    """An engine for ``url``; SQLite files get WAL, full sync, foreign keys and a busy timeout
-    of ``busy_timeout`` seconds."""
+    """An engine for ``url``; SQLite files get WAL, full sync, foreign keys, ``secure_delete``,
+    a busy timeout of ``busy_timeout`` seconds and mode 0600."""
     if url.startswith("sqlite"):
+        protect_sqlite_file(url)
         engine = create_engine(
             url,
             connect_args={"check_same_thread": False, "timeout": busy_timeout},
@@ -94,6 +137,7 @@ def make_engine(url: str, busy_timeout: float = 10.0) -> Engine:
             cursor.execute("PRAGMA journal_mode=WAL")
             cursor.execute("PRAGMA synchronous=FULL")
             cursor.execute("PRAGMA foreign_keys=ON")
+            cursor.execute("PRAGMA secure_delete=ON")
             cursor.execute(f"PRAGMA busy_timeout={round(busy_timeout * 1000)}")
             cursor.close()
 
@@ -141,6 +185,23 @@ class Database:
                 attempt += 1
                 log.warning("database busy (%s); retry %d in %.2f s", err.orig, attempt, delay)
                 await asyncio.sleep(delay)
+
+    def checkpoint(self) -> None:
+        """Copy the WAL into the SQLite file and truncate it to zero bytes, so that rows just
+        deleted (with ``secure_delete``: zeroed) are nowhere else; nothing on another database.
+
+        Waits for readers: the server's own connections are idle between transactions.
+        """
+        if not self.url.startswith("sqlite"):
+            return
+        with self.engine.connect() as connection:
+            busy, _, _ = connection.execute(text("PRAGMA wal_checkpoint(TRUNCATE)")).one()
+        if busy:
+            log.warning("the WAL could not be truncated: another connection reads the database")
+
+    async def run_checkpoint(self) -> None:
+        """``checkpoint`` on the database thread, after the transactions queued before it."""
+        await asyncio.get_running_loop().run_in_executor(self._thread, self.checkpoint)
 
     def close(self) -> None:
         """Finish queued work and release the connections."""
