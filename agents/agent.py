@@ -12,12 +12,15 @@ A typical driver, as in :mod:`agents.episode`::
     action = agent.advice(2, t_press)    # advice for the current state replans at once
     action = agent.step(reward, next_state, terminated, truncated, t)   # executed; next plan
     agent.end_episode()
+
+``save()`` gives the complete learning state as bytes and ``FusionAgent.load`` rebuilds the agent
+from them; the format is :mod:`agents.checkpoint`'s. ``state_dict()`` is the same state as plain
+data, gathered from the parts' own ``state_dict()``s.
 """
 
 from __future__ import annotations
 
 import copy
-import pickle
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -79,6 +82,9 @@ class FusionAgent:
         self.learning = True
         self.override_weights: dict[str, float] | None = None
         self.episodes = 0
+        self.blueprint: Any = None
+        """How the registry built this agent (``agents.registry.Blueprint``); a checkpoint
+        rebuilds the agent from it. None for an agent assembled by hand, which cannot be saved."""
         self._reset_episode_state()
 
     # -- what the agent knows -------------------------------------------------------------
@@ -298,15 +304,93 @@ class FusionAgent:
 
     def save(self) -> bytes:
         """The complete learning state as bytes: models, traces, optimisers, memories, RNG."""
-        return pickle.dumps(self, protocol=pickle.HIGHEST_PROTOCOL)
+        from agents.checkpoint import save_agent
+
+        return save_agent(self)
 
     @staticmethod
     def load(data: bytes) -> FusionAgent:
-        """Restore an agent saved with :meth:`save` (only from storage you trust)."""
-        agent = pickle.loads(data)
-        if not isinstance(agent, FusionAgent):
-            raise TypeError(f"not a saved agent: {type(agent).__name__}")
-        return agent
+        """Rebuild an agent saved with :meth:`save`; ValueError when ``data`` is no checkpoint."""
+        from agents.checkpoint import load_agent
+
+        return load_agent(data)
+
+    def state_dict(self) -> dict[str, Any]:
+        """The learning state as plain data: every part's, and the episode in progress."""
+        pending = None
+        if self._pending is not None:
+            phi, action, reward = self._pending
+            pending = {"phi": phi, "action": action, "reward": reward}
+        return {
+            "episodes": self.episodes,
+            "learning": self.learning,
+            "fusion": self.fusion,
+            "override_weights": self.override_weights,
+            "rng": self.rng.bit_generator.state,
+            "channels": {name: ch.learner.state_dict() for name, ch in self.channels.items()},
+            "weights": self.weight_rule.state_dict(),
+            "policy": self.policy.state_dict(),
+            "credit": None if self.credit is None else self.credit.state_dict(),
+            "episode": {
+                "step_index": self.step_index,
+                "state": self.state,
+                "phis": dict(self.phis),
+                "planned": self.planned,
+                "vetoed": sorted(self.vetoed),
+                "advised_now": self.advised_now,
+                "got_feedback": self.got_feedback,
+                "got_advice": self.got_advice,
+                "pending": pending,
+                "last_weights": dict(self.last_weights),
+            },
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a state from :meth:`state_dict` of an agent with the same configuration."""
+        if set(state["channels"]) != set(self.channels):
+            raise ValueError(
+                f"the state has models {sorted(state['channels'])}, "
+                f"this agent {sorted(self.channels)}"
+            )
+        if state["fusion"] not in FUSIONS:
+            raise ValueError(f"unknown fusion {state['fusion']!r}")
+        if (state["credit"] is None) != (self.credit is None):
+            raise ValueError("the state's credit window does not match the agent's")
+        for name, ch in self.channels.items():
+            try:
+                ch.learner.load_state_dict(state["channels"][name])
+            except (KeyError, TypeError, ValueError) as error:
+                raise ValueError(f"model {name!r}: {_reason(error)}") from None
+        parts = [("weights", self.weight_rule), ("policy", self.policy)]
+        if self.credit is not None:
+            parts.append(("credit", self.credit))
+        for name, part in parts:
+            try:
+                part.load_state_dict(state[name])
+            except (KeyError, TypeError, ValueError) as error:
+                raise ValueError(f"{name}: {_reason(error)}") from None
+        self.rng.bit_generator.state = state["rng"]
+        self.episodes = int(state["episodes"])
+        self.learning = bool(state["learning"])
+        self.fusion = state["fusion"]
+        override = state["override_weights"]
+        self.override_weights = None if override is None else dict(override)
+        episode = state["episode"]
+        self.step_index = int(episode["step_index"])
+        self.state = episode["state"]
+        if set(episode["phis"]) - set(self.channels):
+            raise ValueError(f"features of unknown models {sorted(episode['phis'])}")
+        self.phis = dict(episode["phis"])
+        self.planned = episode["planned"]
+        self.vetoed = set(episode["vetoed"])
+        self.advised_now = bool(episode["advised_now"])
+        self.got_feedback = bool(episode["got_feedback"])
+        self.got_advice = bool(episode["got_advice"])
+        pending = episode["pending"]
+        self._pending = (
+            None if pending is None else (pending["phi"], pending["action"], pending["reward"])
+        )
+        self.last_weights = dict(episode["last_weights"])
 
     def frozen(self, model: str = "fused", seed: int | None = None) -> FusionAgent:
         """A greedy copy that neither learns nor explores, for evaluation.
@@ -325,3 +409,8 @@ class FusionAgent:
             twin.override_weights = {"q": 1.0}
             twin.fusion = "ab"
         return twin
+
+
+def _reason(error: Exception) -> str:
+    """An error's message; a missing key is named as one."""
+    return f"missing {error}" if isinstance(error, KeyError) else str(error)

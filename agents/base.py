@@ -3,6 +3,11 @@
 Features turn a state into a vector that encodes the state only; every model has one output per
 action (the thesis's convention, appendix A). A learner owns one model and the update rule of one
 information channel: Q from the environment's reward, F from feedback, A from advice.
+
+Every part with a learning state also meets ``Stateful``: ``state_dict()`` gives that state as
+plain data (numbers, strings, lists, dicts with string keys, numpy arrays, and torch state dicts)
+and ``load_state_dict`` puts it back into a part built from the same configuration, in the style
+of torch. ``agents.checkpoint`` writes and reads that data; a part never sees the file format.
 """
 
 from __future__ import annotations
@@ -12,8 +17,34 @@ from typing import Any, Protocol
 import numpy as np
 
 
+class Stateful(Protocol):
+    """A part whose learning state is plain data (see the module docstring)."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """The part's learning state; arrays are the part's own, not copies."""
+        ...
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a state from :meth:`state_dict` of a part with the same configuration."""
+        ...
+
+
+def restored_array(what: str, value: Any, shape: tuple[int, ...], dtype: Any) -> np.ndarray:
+    """``value`` as a fresh array of ``shape`` and ``dtype``; ValueError naming ``what`` if not."""
+    if not isinstance(value, np.ndarray):
+        raise ValueError(f"{what} must be an array, got {type(value).__name__}")
+    if value.shape != tuple(shape):
+        raise ValueError(f"{what} has shape {value.shape}, expected {tuple(shape)}")
+    if value.dtype != np.dtype(dtype):
+        raise ValueError(f"{what} has dtype {value.dtype}, expected {np.dtype(dtype)}")
+    return value.copy()
+
+
 class Features(Protocol):
-    """Maps an environment state to a 1-D float vector of length ``n_features``."""
+    """Maps an environment state to a 1-D float vector of length ``n_features``.
+
+    Features hold no learning state: a checkpoint rebuilds them from their configuration.
+    """
 
     n_features: int
 

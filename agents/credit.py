@@ -24,7 +24,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Sequence
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -175,6 +175,36 @@ class CreditWindow:
         return [
             (e[0], e[1], e[2], float(w)) for e, w in zip(entries, weights, strict=True) if w > 0
         ]
+
+    def state_dict(self) -> dict[str, Any]:
+        """The recorded actions, the latest time seen and ``retain`` (a live session sets it)."""
+        return {
+            "retain": self.retain,
+            "latest": self._latest,
+            "entries": [
+                {"step": step, "phi": phi, "action": action, "start": start, "end": end}
+                for step, phi, action, start, end in self._entries
+            ],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the recorded actions of a saved window with the same rule."""
+        retain = float(state["retain"])
+        if retain < 0:
+            raise ValueError(f"retain must be at least 0, got {retain}")
+        fixed = self.rule == "last_k" and not retain
+        entries = [
+            [int(e["step"]), e["phi"], int(e["action"]), float(e["start"]), e["end"]]
+            for e in state["entries"]
+        ]
+        for entry in entries:
+            if not isinstance(entry[1], np.ndarray) or entry[1].ndim != 1:
+                raise ValueError(f"credit entry of step {entry[0]} needs a 1-D phi array")
+            if entry[4] is not None:
+                entry[4] = float(entry[4])
+        self.retain = retain
+        self._entries = deque(entries, maxlen=self.k if fixed else None)
+        self._latest = float(state["latest"])
 
     def _forget(self) -> None:
         entries = self._entries

@@ -8,7 +8,11 @@ for the others.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
+
+from agents.base import restored_array
 
 
 class LinearModel:
@@ -32,6 +36,14 @@ class LinearModel:
         """The gradient of ``value(phi, action)`` with respect to ``theta[action]``: ``phi``."""
         return phi
 
+    def state_dict(self) -> dict[str, Any]:
+        """The weights."""
+        return {"theta": self.theta}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the weights of a model of the same shape."""
+        self.theta = restored_array("theta", state["theta"], self.theta.shape, np.float64)
+
 
 class TableModel:
     """SRL's advice model: value 1 for the advised action and 0 for the others, while set."""
@@ -50,6 +62,20 @@ class TableModel:
     def clear(self) -> None:
         """Forget the advice."""
         self.advised = None
+
+    def state_dict(self) -> dict[str, Any]:
+        """The advice held (None for none)."""
+        return {"advised": self.advised}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Hold the saved advice again."""
+        advised = state["advised"]
+        if advised is None:
+            self.clear()
+        elif isinstance(advised, int) and not isinstance(advised, bool):
+            self.set(advised)
+        else:
+            raise ValueError(f"advised must be an action or None, got {advised!r}")
 
     def values(self) -> np.ndarray:
         """1 for the advised action, 0 for the others (all 0 without advice)."""

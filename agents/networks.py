@@ -12,9 +12,10 @@ second thread to gain more than a few percent, and when other processes compete 
 the threads wait on each other: single updates then take tens of milliseconds instead of one.
 ``benchmarks/dqn.py --threads 1 2`` measures it on the machine at hand.
 
-Pickling stores the networks and the optimiser as state dicts (plain tensors) instead of the torch
-objects themselves, so a saved learning state holds data only and restores to exactly the same
-parameters, optimiser moments and replay randomness.
+``state_dict`` gives the learning state as the networks' and the optimiser's torch state dicts, the
+replay memory's arrays and the replay generator's state, which ``agents.checkpoint`` saves; it
+restores to exactly the same parameters, optimiser moments and replay randomness. Copies (a frozen
+agent) and format 0 checkpoints go through ``__getstate__``, which pickles the same state dicts.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -100,8 +102,10 @@ def make_adam(network: nn.Module, lr: float) -> torch.optim.Adam:
 class NetworkLearner:
     """An MLP trained by Adam on data from a replay memory; the base of the deep learners."""
 
-    # Attribute names of the MLPs that pickle as state dicts; Adam trains ``net``.
+    # Attribute names of the MLPs that are saved as state dicts; Adam trains ``net``.
     _networks: tuple[str, ...] = ("net",)
+    # Counters of the subclasses that belong to the learning state.
+    _counters: tuple[str, ...] = ()
 
     def __init__(
         self,
@@ -154,6 +158,34 @@ class NetworkLearner:
         self.n_gradient_steps += 1
         self.last_loss = loss.item()
         return self.last_loss
+
+    def state_dict(self) -> dict[str, Any]:
+        """Networks and optimiser (torch state dicts), memory, replay generator and counters."""
+        state: dict[str, Any] = {name: getattr(self, name).state_dict() for name in self._networks}
+        state["optimizer"] = self.optimizer.state_dict()
+        state["memory"] = self.memory.state_dict()
+        state["rng"] = self.rng.bit_generator.state
+        state["n_gradient_steps"] = self.n_gradient_steps
+        state["last_loss"] = self.last_loss
+        for name in self._counters:
+            state[name] = getattr(self, name)
+        return state
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the learning state of a saved learner with the same configuration."""
+        for name in self._networks:
+            try:
+                getattr(self, name).load_state_dict(state[name])
+            except RuntimeError as error:  # torch's word for keys or shapes that do not fit
+                raise ValueError(f"{name}: {error}") from None
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.memory.load_state_dict(state["memory"])
+        self.rng.bit_generator.state = state["rng"]
+        for name in ("n_gradient_steps", *self._counters):
+            if not isinstance(state[name], int):
+                raise ValueError(f"{name} must be an int, got {state[name]!r}")
+            setattr(self, name, state[name])
+        self.last_loss = float(state["last_loss"])
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -37,3 +38,13 @@ class EpsilonGreedy:
         if eps > 0.0 and rng.random() < eps:
             return int(rng.choice(np.flatnonzero(allowed)))
         return None
+
+    def state_dict(self) -> dict[str, Any]:
+        """The episode epsilon is at (the schedule itself is configuration)."""
+        return {"episode": self.episode}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Move epsilon back to the saved episode."""
+        if not isinstance(state["episode"], int):
+            raise ValueError(f"policy episode must be an int, got {state['episode']!r}")
+        self.episode = state["episode"]

@@ -274,6 +274,18 @@ def _build_learner(channel: str, cfg: dict[str, Any], features: Any, n_actions: 
     return cls(*args, **cfg)
 
 
+@dataclass(frozen=True)
+class Blueprint:
+    """What :func:`build_agent` was given: enough to build the same agent again."""
+
+    config: dict[str, Any]
+    """The configuration :func:`resolve_config` made."""
+    observation_space: gym.Space
+    n_actions: int
+    seed: int = 0
+    episodes: int | None = None
+
+
 def build_agent(
     cfg: dict[str, Any],
     observation_space: gym.Space,
@@ -314,7 +326,7 @@ def build_agent(
         credit = CreditWindow(**credit_cfg)
     if cfg["fusion"] not in FUSIONS:
         raise ValueError(f"unknown fusion {cfg['fusion']!r}; expected one of {sorted(FUSIONS)}")
-    return FusionAgent(
+    agent = FusionAgent(
         name=cfg["algorithm"],
         n_actions=n_actions,
         channels=channels,
@@ -324,6 +336,8 @@ def build_agent(
         credit=credit,
         seed=seed,
     )
+    agent.blueprint = Blueprint(copy.deepcopy(cfg), observation_space, n_actions, seed, episodes)
+    return agent
 
 
 def make_agent(

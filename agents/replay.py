@@ -8,8 +8,11 @@ learner that owns the memory also owns (and pickles) the randomness of its repla
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
+
+from agents.base import restored_array
 
 FieldSpec = tuple[tuple[int, ...], np.dtype | type]
 
@@ -50,8 +53,34 @@ class ReplayMemory:
         index = rng.choice(self._size, size=n, replace=False)
         return {name: column[index] for name, column in self._data.items()}
 
+    def state_dict(self) -> dict[str, Any]:
+        """The filled part of every field and the ring's position (an early memory stays small)."""
+        return {
+            "next": self._next,
+            "size": self._size,
+            "data": {name: column[: self._size] for name, column in self._data.items()},
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the records of a saved memory with the same fields and capacity."""
+        size, position = state["size"], state["next"]
+        for name, value in (("size", size), ("next", position)):
+            if not isinstance(value, int) or not 0 <= value <= self.capacity:
+                raise ValueError(f"memory {name} must be in 0..{self.capacity}, got {value!r}")
+        if set(state["data"]) != set(self.fields):
+            raise ValueError(
+                f"memory fields are {sorted(state['data'])}, expected {sorted(self.fields)}"
+            )
+        for name, (shape, dtype) in self.fields.items():
+            filled = restored_array(
+                f"memory field {name}", state["data"][name], (size, *shape), dtype
+            )
+            self._data[name][:size] = filled
+            self._data[name][size:] = 0
+        self._size, self._next = size, position
+
     def __getstate__(self) -> dict:
-        # Pickle only the filled part: an agent saved early in training stays small.
+        # Copies (frozen agents) and format 0 checkpoints hold only the filled part.
         state = self.__dict__.copy()
         state["_data"] = {name: column[: self._size].copy() for name, column in self._data.items()}
         return state

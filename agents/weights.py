@@ -8,6 +8,7 @@ Supervised Advice, ``a_s`` (the advice given at this very step).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -43,6 +44,13 @@ class FixedWeights:
     def step(self, phis: dict[str, np.ndarray], feedback: bool, advice: bool) -> None:
         """Nothing to update."""
 
+    def state_dict(self) -> dict[str, Any]:
+        """Nothing is learned: the configuration is all."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Nothing to restore."""
+
 
 @dataclass
 class AdviceGate:
@@ -65,6 +73,13 @@ class AdviceGate:
 
     def step(self, phis: dict[str, np.ndarray], feedback: bool, advice: bool) -> None:
         """Nothing to update."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """Nothing is learned: the configuration is all."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Nothing to restore."""
 
 
 @dataclass
@@ -118,6 +133,21 @@ class SimultaneousTraces:
                 self.xi[ch] = bump_trace(xi, phis[ch], self.a)
             elif self.decay:
                 self.xi[ch] = self.lambda_sim * xi
+
+    def state_dict(self) -> dict[str, Any]:
+        """The traces xi of the channels that have one yet."""
+        return {"xi": dict(self.xi)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take saved traces of this rule's channels."""
+        xi = state["xi"]
+        unknown = set(xi) - set(self.channels)
+        if unknown:
+            raise ValueError(f"traces of {sorted(unknown)}, but this rule traces {self.channels}")
+        for ch, trace in xi.items():
+            if not isinstance(trace, np.ndarray) or trace.ndim != 1:
+                raise ValueError(f"the trace of {ch!r} must be a 1-D array")
+        self.xi = {ch: trace.copy() for ch, trace in xi.items()}
 
 
 def weight_rule_from_config(cfg: dict) -> FixedWeights | AdviceGate | SimultaneousTraces:

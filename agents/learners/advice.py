@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from agents.models import LinearModel, TableModel
@@ -41,6 +43,14 @@ class Advice:
     def idle(self) -> None:
         """A step without advice changes nothing (the linear model does not replay)."""
 
+    def state_dict(self) -> dict[str, Any]:
+        """The model's weights."""
+        return {"model": self.model.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the weights of a saved model of the same shape."""
+        self.model.load_state_dict(state["model"])
+
 
 class SRLTable:
     """SRL's advice (3.2.3): the advised action has value 1 for the next decision only.
@@ -79,3 +89,11 @@ class SRLTable:
     def idle(self) -> None:
         """A step passed without advice: forget any advice still held."""
         self.model.clear()
+
+    def state_dict(self) -> dict[str, Any]:
+        """The advice held for the next decision."""
+        return {"model": self.model.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Hold the saved advice again."""
+        self.model.load_state_dict(state["model"])

@@ -64,6 +64,7 @@ class DoubleDQN(NetworkLearner):
     """
 
     _networks = ("net", "target_net")
+    _counters = ("n_transitions",)
 
     def __init__(
         self,

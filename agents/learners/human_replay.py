@@ -30,6 +30,8 @@ class HumanReplayLearner(NetworkLearner):
         activation: hidden layer activation.
     """
 
+    _counters = ("n_idle",)
+
     @staticmethod
     def memory_fields(n_inputs: int, n_actions: int) -> dict[str, tuple[tuple[int, ...], Any]]:
         """The memory's record: field name → (shape, dtype)."""

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
+from agents.base import restored_array
 from agents.models import LinearModel
 
 Traces = Literal["replacing", "accumulating"]
@@ -103,6 +104,18 @@ class SarsaLambda:
         else:
             np.copyto(row, phi, where=np.abs(phi) >= np.abs(row))
         theta += (self.alpha * error) * self.e
+
+    def state_dict(self) -> dict[str, Any]:
+        """The weights, the eligibility traces, and whether Q still waits for its start value."""
+        return {"model": self.model.state_dict(), "e": self.e, "init_pending": self._init_pending}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the weights and traces of a saved learner of the same shape."""
+        self.model.load_state_dict(state["model"])
+        self.e = restored_array("e", state["e"], self.model.theta.shape, np.float64)
+        if not isinstance(state["init_pending"], bool):
+            raise ValueError(f"init_pending must be a bool, got {state['init_pending']!r}")
+        self._init_pending = state["init_pending"]
 
     def _initialise(self, phi: np.ndarray) -> None:
         total = float(np.sum(phi))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from agents.models import LinearModel
@@ -48,3 +50,11 @@ class Tamer:
 
     def idle(self) -> None:
         """A step without feedback changes nothing (TAMER does not replay)."""
+
+    def state_dict(self) -> dict[str, Any]:
+        """The model's weights."""
+        return {"model": self.model.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Take the weights of a saved model of the same shape."""
+        self.model.load_state_dict(state["model"])
