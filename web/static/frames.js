@@ -1,6 +1,8 @@
 // Frames of the live protocol (docs/protocol.md), shared by the participant's training page and
 // the researcher's live view: a binary frame message is a 4-byte big-endian header length, the
 // JSON header, then the PNG; the planned action is drawn over the picture where the header says.
+// Decoding a PNG takes its own time, so frames may come out of decoding in another order than
+// they arrived; FrameQueue keeps the screen in the frames' order.
 
 const LIT = "rgb(255, 196, 0)";
 const FAINT = "rgb(150, 150, 150)";
@@ -76,4 +78,67 @@ export function drawFrame(canvas, ctx, bitmap, overlay) {
   bitmap.close();
   if (overlay) drawOverlay(ctx, overlay);
   return resized;
+}
+
+/** The decoded frames waiting for a paint, which never puts a frame on screen after a newer one.
+ *
+ * Frames of one stream (one socket of the training page, one session the live view follows) are
+ * numbered by ``seq``; a frame decoded after a newer one was painted is dropped (its bitmap
+ * closed, its paint never reported), and of the frames due at a paint only the newest is painted.
+ * ``restart`` begins a new stream, whose numbers start again: the frames of the old one still
+ * being decoded are dropped when they come out.
+ */
+export class FrameQueue {
+  #stream = 0;
+  #painted = -Infinity; // seq of the frame on screen
+  #waiting = []; // {header, bitmap, due, ...}, by seq
+
+  /** The stream a frame arriving now belongs to (pass it to ``add`` once the frame is decoded). */
+  get stream() {
+    return this.#stream;
+  }
+
+  /** How many decoded frames wait for their paint. */
+  get size() {
+    return this.#waiting.length;
+  }
+
+  /** A new stream begins: the waiting frames are dropped, and the next frames' seqs start anew. */
+  restart() {
+    this.#stream += 1;
+    this.#painted = -Infinity;
+    for (const f of this.#waiting) f.bitmap.close();
+    this.#waiting = [];
+  }
+
+  /** Keep a decoded frame (``{header, bitmap, due}``, ``due`` on the page's clock in ms) of
+   * ``stream`` for a paint; false (its bitmap closed) when it may never be painted: it is of an
+   * older stream, or not newer than the frame on screen. */
+  add(stream, frame) {
+    if (stream !== this.#stream || frame.header.seq <= this.#painted) {
+      frame.bitmap.close();
+      return false;
+    }
+    if (this.#waiting.some((f) => f.header.seq === frame.header.seq)) {
+      frame.bitmap.close();
+      return false;
+    }
+    let i = this.#waiting.length;
+    while (i > 0 && this.#waiting[i - 1].header.seq > frame.header.seq) i -= 1;
+    this.#waiting.splice(i, 0, frame);
+    return true;
+  }
+
+  /** The frame to paint at ``t`` (page clock, ms): the newest one due by then, now counted as on
+   * screen; the older ones waiting are dropped. Null when none is due. */
+  next(t) {
+    let k = -1;
+    for (let i = 0; i < this.#waiting.length; i += 1) if (this.#waiting[i].due <= t) k = i;
+    if (k < 0) return null;
+    const taken = this.#waiting.splice(0, k + 1);
+    for (const f of taken.slice(0, -1)) f.bitmap.close(); // replaced before it was painted
+    const frame = taken[taken.length - 1];
+    this.#painted = frame.header.seq;
+    return frame;
+  }
 }

@@ -3,7 +3,7 @@
 // Python). Frames are painted in requestAnimationFrame and each paint is reported with its time;
 // every input is stamped with the time of its event, on the browser's clock.
 
-import { decodeFrame, drawFrame } from "./frames.js";
+import { FrameQueue, decodeFrame, drawFrame } from "./frames.js";
 import { icon } from "./icons.js";
 
 const root = document.getElementById("training");
@@ -45,8 +45,7 @@ const state = {
   ws: null,
   welcome: null,
   onScreen: null, // header of the frame painted last
-  pending: null, // {header, bitmap} decoded, waiting for the next paint
-  newestSeq: -1,
+  frames: new FrameQueue(), // decoded, waiting for a paint
   rafQueued: false,
   running: false,
   phase: null,
@@ -93,6 +92,7 @@ function connect() {
     );
   });
   ws.addEventListener("message", (event) => {
+    if (ws !== state.ws) return;
     if (typeof event.data === "string") control(JSON.parse(event.data));
     else frame(event.data);
   });
@@ -170,6 +170,7 @@ function control(message) {
 function welcome(message) {
   const reconnected = state.lostAt !== null;
   state.welcome = message;
+  state.frames.restart(); // a new session numbers its frames from 1 again
   state.connectedOnce = true;
   state.lostAt = null;
   state.attempt = 0;
@@ -296,14 +297,10 @@ function error(message) {
 
 async function frame(data) {
   const { header, png } = decodeFrame(data);
-  state.newestSeq = Math.max(state.newestSeq, header.seq);
+  const stream = state.frames.stream;
   const bitmap = await createImageBitmap(png);
-  if (header.seq < state.newestSeq && state.pending && state.pending.header.seq > header.seq) {
-    bitmap.close();
-    return; // a newer frame is already waiting
-  }
-  if (state.pending) state.pending.bitmap.close(); // replaced before it was painted: not reported
-  state.pending = { header, bitmap };
+  // A frame decoded after a newer one was painted is dropped: the screen never steps back.
+  if (!state.frames.add(stream, { header, bitmap, due: -Infinity })) return;
   if (!state.running) {
     state.running = true;
     hideMessage();
@@ -317,8 +314,7 @@ async function frame(data) {
 
 function paint(timestamp) {
   state.rafQueued = false;
-  const next = state.pending;
-  state.pending = null;
+  const next = state.frames.next(performance.timeOrigin + timestamp);
   if (!next) return;
   const { header, bitmap } = next;
   if (drawFrame(canvas, ctx, bitmap, header.overlay)) {

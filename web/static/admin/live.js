@@ -1,7 +1,7 @@
 // The read-only live view: the frames one participant is sent, mirrored over /ws/admin/live/{id}.
 // Nothing is ever sent back; the server closes the socket if anything is.
 
-import { decodeFrame, drawFrame } from "/static/frames.js";
+import { FrameQueue, decodeFrame, drawFrame } from "/static/frames.js";
 
 const root = document.getElementById("live");
 const participant = root.dataset.participant;
@@ -13,7 +13,7 @@ const BADGE_MS = 1500;
 
 const state = {
   welcome: null,
-  pending: null, // {header, bitmap}: decoded, waiting for the next paint
+  frames: new FrameQueue(), // decoded, waiting for the next paint
   rafQueued: false,
   header: null,
   received: 0,
@@ -46,6 +46,7 @@ function connect() {
   const scheme = location.protocol === "https:" ? "wss" : "ws";
   const ws = new WebSocket(`${scheme}://${location.host}/ws/admin/live/${participant}`);
   ws.binaryType = "arraybuffer";
+  state.frames.restart();
   ws.addEventListener("message", (event) => {
     if (typeof event.data === "string") control(JSON.parse(event.data));
     else frame(event.data);
@@ -66,11 +67,13 @@ function control(message) {
       status("Watching the participant's screen.");
       return;
     case "idle":
+      state.frames.restart();
       status("The participant is not training right now; the view starts when they do.");
       notice("Not training");
       return;
     case "welcome":
       state.welcome = message;
+      state.frames.restart(); // the session the view follows numbers its frames from 1
       $("hud-condition").textContent = `${message.env}, ${message.kinds.join(" + ")}, ${message.step_wait_ms} ms`;
       return;
     case "run_start":
@@ -121,9 +124,10 @@ async function frame(data) {
   if (state.lastSeq !== null && header.seq > state.lastSeq + 1) state.skipped += header.seq - state.lastSeq - 1;
   state.lastSeq = header.seq;
   state.received += 1;
+  const stream = state.frames.stream;
   const bitmap = await createImageBitmap(png);
-  if (state.pending) state.pending.bitmap.close();
-  state.pending = { header, bitmap };
+  // A frame decoded after a newer one was painted is dropped, as on the participant's page.
+  if (!state.frames.add(stream, { header, bitmap, due: -Infinity })) return;
   if (!state.rafQueued) {
     state.rafQueued = true;
     requestAnimationFrame(paint);
@@ -132,8 +136,7 @@ async function frame(data) {
 
 function paint() {
   state.rafQueued = false;
-  const next = state.pending;
-  state.pending = null;
+  const next = state.frames.next(Infinity);
   if (!next) return;
   const { header, bitmap } = next;
   drawFrame(canvas, ctx, bitmap, header.overlay);
