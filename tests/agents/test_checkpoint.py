@@ -142,6 +142,28 @@ def test_a_round_trip_decides_and_learns_bit_identically(env_name, algorithm):
     assert agent.save() == twin.save()
 
 
+def test_a_full_replay_memory_is_stored_uncompressed_and_restored_whole():
+    agent = make_agent("dqn", "lunar_lander", {"q": {"hidden": [4], "memory_size": 10000}})
+    memory = agent.channels["q"].learner.memory
+    rng = np.random.default_rng(0)
+    for i in range(10500):  # past the capacity: the ring has wrapped
+        memory.push(
+            phi=rng.random(8), action=i % 4, reward=rng.random(), phi_next=rng.random(8), done=0.0
+        )
+    data = agent.save()
+    stored = [i for i in zipfile.ZipFile(io.BytesIO(data)).infolist() if i.file_size > 256 * 1024]
+    assert stored and all(i.compress_type == zipfile.ZIP_STORED for i in stored)
+    twin = FusionAgent.load(data)
+    restored = twin.channels["q"].learner.memory
+    assert (len(restored), restored._next) == (10000, 500)
+    for name in memory.fields:
+        np.testing.assert_array_equal(
+            restored.sample(64, np.random.default_rng(1))[name],
+            memory.sample(64, np.random.default_rng(1))[name],
+        )
+    assert twin.save() == data
+
+
 def test_an_agent_assembled_by_hand_cannot_be_saved():
     agent = FusionAgent("sarsa", 2, {"q": Channel(Identity(1), SarsaLambda(1, 2))}, FixedWeights())
     with pytest.raises(ValueError, match="assembled by hand"):
