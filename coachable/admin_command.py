@@ -1,4 +1,8 @@
-"""``coachable admin create NAME``: a dashboard account, its password hashed with argon2."""
+"""``coachable admin create NAME``: a dashboard account, its password hashed with argon2.
+
+The name and the password must pass ``server.admin.passwords`` (no common or trivial password,
+no look-alike of another account's name); a refusal names what is wrong and exits with 2.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +16,10 @@ from coachable.serve_command import add_database_option, settings_from, study_da
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``coachable admin``."""
     parser.add_argument("action", choices=("create",), help="create: a new dashboard account")
-    parser.add_argument("username", help="the account's login name")
+    parser.add_argument(
+        "username",
+        help="the account's login name: letters A-Z and a-z, digits and . _ - @ (case is ignored)",
+    )
     parser.add_argument(
         "--password-stdin",
         action="store_true",
@@ -38,6 +45,6 @@ def run(args: argparse.Namespace) -> int:
     settings = settings_from(args)
     password = read_password(args.password_stdin)
     with study_database(settings) as db:
-        db.call(create_admin, args.username, password)
-    print(f"created dashboard account {args.username.strip()!r}")
+        account = db.call(create_admin, args.username, password)
+    print(f"created dashboard account {account.username!r}")
     return 0

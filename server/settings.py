@@ -78,9 +78,14 @@ class Settings(BaseSettings):
     admin_session_hours: float = Field(default=12.0, gt=0)
     """Hours a dashboard login lasts."""
     login_attempts: int = Field(default=5, ge=1)
-    """Failed dashboard logins allowed per address within ``login_window_s``."""
+    """Failed dashboard logins allowed per address, and per account, within ``login_window_s``
+    (counted in the database, shared by every server process)."""
     login_window_s: float = Field(default=300.0, gt=0)
     """Seconds over which failed logins are counted."""
+    login_hash_threads: int = Field(default=2, ge=1)
+    """Threads that hash dashboard passwords (argon2), apart from the database thread."""
+    login_hash_queue: int = Field(default=8, ge=0)
+    """Logins that may wait for a hashing thread; more at once are refused at once (429)."""
     significance_level: float = Field(default=0.01, gt=0, lt=1)
     """The level of the results' Wilcoxon tests (thesis 5.3.1: 0.01)."""
     confidence_level: float = Field(default=0.8, gt=0, lt=1)

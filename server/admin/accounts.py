@@ -3,20 +3,19 @@
 from __future__ import annotations
 
 import hashlib
-from collections import deque
+import unicodedata
 from dataclasses import dataclass
 
 from argon2 import PasswordHasher
 from argon2.exceptions import InvalidHashError, VerificationError
-from sqlalchemy import delete, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.orm import Session
 
+from server.admin.passwords import check_new_password, normal_username, username_key
 from server.db.models import AdminAccount, AdminSession
 from server.security import new_token
 
 HASHER = PasswordHasher()
-MIN_PASSWORD = 10
-"""Characters a dashboard password needs at least."""
 
 
 @dataclass(frozen=True)
@@ -29,34 +28,67 @@ class Admin:
 
 
 def create_admin(session: Session, username: str, password: str) -> AdminAccount:
-    """A new account; ValueError if the name is taken or the password too short."""
-    username = username.strip()
-    if not username:
-        raise ValueError("username: must not be empty")
-    if len(password) < MIN_PASSWORD:
-        raise ValueError(f"password: needs at least {MIN_PASSWORD} characters")
-    if session.scalar(select(AdminAccount.id).where(AdminAccount.username == username)):
-        raise ValueError(f"username: an account called {username!r} exists already")
+    """A new account; ValueError naming the fault if the name is taken or not allowed, or the
+    password too weak (``server.admin.passwords``)."""
+    username = normal_username(username)
+    check_new_password(password, username)
+    if find_account(session, username) is not None:
+        raise ValueError(
+            f"username: an account called {username!r} exists already (names ignore case)"
+        )
     account = AdminAccount(username=username, password_hash=HASHER.hash(password))
     session.add(account)
     session.flush()
     return account
 
 
-def check_password(session: Session, username: str, password: str) -> AdminAccount | None:
-    """The account if ``password`` is its password, else None (also for unknown names)."""
-    account = session.scalar(select(AdminAccount).where(AdminAccount.username == username))
-    if account is None:
-        # Hash anyway so that an unknown name takes as long as a wrong password.
+def find_account(session: Session, username: str) -> AdminAccount | None:
+    """The account called ``username``, whatever its case (an exact match first)."""
+    key = username_key(username)
+    found = session.scalars(
+        select(AdminAccount).where(func.lower(AdminAccount.username) == key)
+    ).all()
+    exact = unicodedata.normalize("NFKC", username).strip()
+    return next((a for a in found if a.username == exact), found[0] if found else None)
+
+
+def verify_password(password_hash: str | None, password: str) -> tuple[bool, str | None]:
+    """Whether ``password`` matches ``password_hash``, and its new hash if the parameters have
+    changed since. Slow on purpose (argon2): run it on ``PasswordChecks``, never on the
+    database thread. None (no such account) hashes anyway, to take as long."""
+    if password_hash is None:
         HASHER.hash(password)
-        return None
+        return False, None
     try:
-        HASHER.verify(account.password_hash, password)
+        HASHER.verify(password_hash, password)
     except (VerificationError, InvalidHashError):
-        return None
-    if HASHER.check_needs_rehash(account.password_hash):
-        account.password_hash = HASHER.hash(password)
-    return account
+        return False, None
+    if HASHER.check_needs_rehash(password_hash):
+        return True, HASHER.hash(password)
+    return True, None
+
+
+def check_password(session: Session, username: str, password: str) -> AdminAccount | None:
+    """The account if ``password`` is its password, else None (for scripts and tests: it
+    hashes in the caller's thread; the login route uses ``verify_password`` elsewhere)."""
+    account = find_account(session, username)
+    matches, _ = verify_password(account.password_hash if account else None, password)
+    return account if matches else None
+
+
+def finish_login(
+    session: Session,
+    account_id: int,
+    new_hash: str | None,
+    now: float,
+    lifetime_s: float,
+) -> str:
+    """After a matching password: store its new hash if any, open a session; the cookie."""
+    if new_hash is not None:
+        account = session.get(AdminAccount, account_id)
+        if account is not None:
+            account.password_hash = new_hash
+    return open_session(session, account_id, now, lifetime_s)
 
 
 def token_hash(token: str) -> str:
@@ -94,33 +126,3 @@ def admin_by_cookie(session: Session, token: str, now: float) -> Admin | None:
 def close_session(session: Session, token: str) -> None:
     """End the session with cookie ``token``."""
     session.execute(delete(AdminSession).where(AdminSession.token_hash == token_hash(token)))
-
-
-class LoginLimiter:
-    """Failed logins per client address in a sliding window; too many block further tries."""
-
-    def __init__(self, attempts: int, window_s: float) -> None:
-        self.attempts = attempts
-        self.window_s = window_s
-        self._failures: dict[str, deque[float]] = {}
-
-    def _recent(self, client: str, now: float) -> deque[float]:
-        failures = self._failures.setdefault(client, deque())
-        while failures and failures[0] <= now - self.window_s:
-            failures.popleft()
-        return failures
-
-    def blocked(self, client: str, now: float) -> float:
-        """Seconds until ``client`` may try again (0: now)."""
-        failures = self._recent(client, now)
-        if len(failures) < self.attempts:
-            return 0.0
-        return failures[0] + self.window_s - now
-
-    def failed(self, client: str, now: float) -> None:
-        """Count a failed login of ``client``."""
-        self._recent(client, now).append(now)
-
-    def succeeded(self, client: str) -> None:
-        """Forget ``client``'s failures."""
-        self._failures.pop(client, None)

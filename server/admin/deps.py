@@ -7,7 +7,8 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
 
-from server.admin.accounts import Admin, LoginLimiter, admin_by_cookie
+from server.admin.accounts import Admin, admin_by_cookie
+from server.admin.password_checks import PasswordChecks
 from server.deps import DbDep, SettingsDep
 
 COOKIE = "coachable_admin"
@@ -57,13 +58,13 @@ async def current_admin(request: Request, db: DbDep) -> Admin:
 CurrentAdmin = Annotated[Admin, Depends(current_admin)]
 
 
-def login_limiter(request: Request, settings: SettingsDep) -> LoginLimiter:
-    """The app's login rate limit (one per server process)."""
-    limiter = getattr(request.app.state, "login_limiter", None)
-    if limiter is None:
-        limiter = LoginLimiter(settings.login_attempts, settings.login_window_s)
-        request.app.state.login_limiter = limiter
-    return limiter
+def password_checks(request: Request, settings: SettingsDep) -> PasswordChecks:
+    """The app's hashing threads for logins (one set per server process)."""
+    checks = getattr(request.app.state, "password_checks", None)
+    if checks is None:
+        checks = PasswordChecks(settings.login_hash_threads, settings.login_hash_queue)
+        request.app.state.password_checks = checks
+    return checks
 
 
-LimiterDep = Annotated[LoginLimiter, Depends(login_limiter)]
+PasswordChecksDep = Annotated[PasswordChecks, Depends(password_checks)]

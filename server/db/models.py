@@ -378,6 +378,23 @@ class AdminSession(Base):
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
 
+class LoginAttempt(Base):
+    """A dashboard login being checked, or failed, within the limit's window.
+
+    Counted per client address and per account name, before the password is hashed, by every
+    server process on the database; a successful login deletes its own row only.
+    """
+
+    __tablename__ = "login_attempt"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    address: Mapped[str] = mapped_column(String(64), index=True)
+    account: Mapped[str] = mapped_column(String(64), index=True)
+    """SHA-256 of the name typed, normalised: a password typed as the name is not kept."""
+    t: Mapped[float] = mapped_column(index=True)
+    """Seconds on the server's clock when the attempt began."""
+
+
 class Evaluation(Base):
     """The learned model of one training run played without interaction for N episodes."""
 

@@ -8,7 +8,8 @@ import pytest
 from fastapi.testclient import TestClient
 
 from coachable.cli import main
-from server.admin.accounts import LoginLimiter, check_password
+from server.admin.accounts import check_password
+from server.admin.login_limit import LoginLimit, claim_attempt
 from server.db.models import AdminAccount
 from tests.admin.conftest import PASSWORD, USERNAME, form_csrf, log_in, make_app
 from tests.database import database_arg
@@ -118,13 +119,14 @@ def test_login_rate_limit_kicks_in_after_five_failures(app):
     assert int(blocked.headers["retry-after"]) > 0
 
 
-def test_limiter_window_slides():
-    limiter = LoginLimiter(attempts=2, window_s=60.0)
-    limiter.failed("a", 0.0)
-    limiter.failed("a", 10.0)
-    assert limiter.blocked("a", 30.0) == pytest.approx(30.0)
-    assert limiter.blocked("b", 30.0) == 0.0
-    assert limiter.blocked("a", 60.5) == 0.0
+def test_limiter_window_slides(app):
+    limit = LoginLimit(attempts=2, window_s=60.0)
+    claim = app.state.db.call
+    assert claim(claim_attempt, "a", "x", 0.0, limit).wait == 0.0
+    assert claim(claim_attempt, "a", "y", 10.0, limit).wait == 0.0
+    assert claim(claim_attempt, "a", "z", 30.0, limit).wait == pytest.approx(30.0)
+    assert claim(claim_attempt, "b", "w", 30.0, limit).wait == 0.0
+    assert claim(claim_attempt, "a", "v", 60.5, limit).wait == 0.0
 
 
 def test_participant_token_cannot_reach_admin_pages(app):
