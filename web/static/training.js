@@ -1,10 +1,13 @@
 // The training page: the live frames of the agent and the participant's feedback, advice and
 // vetoes over the live protocol (docs/protocol.md; server/live/sim_client.py is the same page in
-// Python). Frames are painted in requestAnimationFrame and each paint is reported with its time;
-// every input is stamped with the time of its event, on the browser's clock.
+// Python). Frames are painted in requestAnimationFrame, at the time the playout buffer sets
+// (playout.js), and each paint is reported with its time; every input is stamped with the time
+// of its event, on the browser's clock. Each paint is also announced on the window as a
+// "coachable-paint" event with its timing (what the browser tests and benchmarks/playout.py read).
 
 import { FrameQueue, decodeFrame, drawFrame } from "./frames.js";
 import { icon } from "./icons.js";
+import { Playout } from "./playout.js";
 
 const root = document.getElementById("training");
 const M = JSON.parse(document.getElementById("messages").textContent);
@@ -46,6 +49,7 @@ const state = {
   welcome: null,
   onScreen: null, // header of the frame painted last
   frames: new FrameQueue(), // decoded, waiting for a paint
+  playout: new Playout(null),
   rafQueued: false,
   running: false,
   phase: null,
@@ -171,6 +175,7 @@ function welcome(message) {
   const reconnected = state.lostAt !== null;
   state.welcome = message;
   state.frames.restart(); // a new session numbers its frames from 1 again
+  state.playout = new Playout(message.playout_max_ms);
   state.connectedOnce = true;
   state.lostAt = null;
   state.attempt = 0;
@@ -296,11 +301,15 @@ function error(message) {
 // -- frames ----------------------------------------------------------------------------------
 
 async function frame(data) {
+  const arrived = now();
   const { header, png } = decodeFrame(data);
   const stream = state.frames.stream;
+  const atOnce = state.playout.arrive(header);
   const bitmap = await createImageBitmap(png);
+  const ready = now();
+  const { due, delay } = state.playout.schedule(ready, browserTime(header.t), atOnce);
   // A frame decoded after a newer one was painted is dropped: the screen never steps back.
-  if (!state.frames.add(stream, { header, bitmap, due: -Infinity })) return;
+  if (!state.frames.add(stream, { header, bitmap, due, delay, arrived, ready })) return;
   if (!state.running) {
     state.running = true;
     hideMessage();
@@ -313,8 +322,11 @@ async function frame(data) {
 }
 
 function paint(timestamp) {
-  state.rafQueued = false;
-  const next = state.frames.next(performance.timeOrigin + timestamp);
+  const painted = performance.timeOrigin + timestamp;
+  const next = state.frames.next(painted);
+  // Frames still waiting for their time are looked at again at the next display refresh.
+  state.rafQueued = state.frames.size > 0;
+  if (state.rafQueued) requestAnimationFrame(paint);
   if (!next) return;
   const { header, bitmap } = next;
   if (drawFrame(canvas, ctx, bitmap, header.overlay)) {
@@ -325,6 +337,9 @@ function paint(timestamp) {
   send({ type: "shown", seq: header.seq, t: performance.timeOrigin + timestamp });
   sessionStorage.setItem(`coachable-seq-${token.slice(0, 8)}`, String(header.seq));
   hud(header);
+  const { arrived, ready, due, delay } = next;
+  const detail = { seq: header.seq, step: header.step, arrived, ready, due, delay, painted };
+  window.dispatchEvent(new CustomEvent("coachable-paint", { detail }));
 }
 
 function hud(header) {
