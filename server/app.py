@@ -80,7 +80,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await app.state.evaluations.close()
             db.close()
 
-    app = FastAPI(title="Coachable", version="0.1.0", lifespan=lifespan)
+    # /docs and /redoc load Swagger UI and ReDoc from a CDN: off unless asked for (api_docs).
+    docs = settings.api_docs
+    app = FastAPI(
+        title="Coachable",
+        version="0.1.0",
+        lifespan=lifespan,
+        docs_url="/docs" if docs else None,
+        redoc_url="/redoc" if docs else None,
+    )
     app.add_exception_handler(RequestValidationError, validation_error)
     app.state.settings = settings
     app.state.db = db

@@ -11,7 +11,9 @@ live WebSocket and streamed responses pass through untouched. On every HTTP resp
 - ``Cache-Control: no-store`` on the dashboard and the API (no study data in a shared cache);
 - ``Strict-Transport-Security`` when ``settings.behind_tls``;
 - ``HttpOnly`` and ``SameSite=Lax`` on every cookie that does not choose otherwise, and
-  ``Secure`` on every cookie behind TLS.
+  ``Secure`` on every cookie behind TLS;
+- a relative ``Location`` for a redirect that Starlette built from the ``Host`` header (trailing
+  slashes, ``/static``): the policy and the redirects never take a name from the request.
 
 Before any route runs it refuses two kinds of request: a path that climbs or escapes through
 ``..``, ``.``, ``//``, a backslash or a NUL, plain or percent-encoded (400); and a
@@ -107,14 +109,14 @@ def policy_text(directives: Mapping[str, str]) -> str:
     return "; ".join(f"{name} {sources}" for name, sources in directives.items())
 
 
-def live_origins(settings: Settings, host: str | None) -> str:
-    """Where the training page may open its WebSocket: this server, by the name the browser used.
+def live_origins(settings: Settings) -> str:
+    """Where the training page may open its WebSocket: this server, at its public address.
 
     ``'self'`` covers ``ws:``/``wss:`` in current browsers; the explicit origin is for the
-    others. The public address wins over the ``Host`` header, which a proxy may rewrite.
+    others. It comes from the settings (``public_url``, else ``host`` and ``port``), never from
+    the request's ``Host`` header, which the sender chooses.
     """
-    if settings.public_url:
-        host = urlsplit(settings.public_url).netloc
+    host = urlsplit(settings.base_url).netloc
     if not host or not _HOST.fullmatch(host):
         return "'self'"
     if settings.behind_tls:
@@ -122,16 +124,40 @@ def live_origins(settings: Settings, host: str | None) -> str:
     return f"'self' ws://{host} wss://{host}"
 
 
-def content_security_policy(
-    path: str, content_type: str, settings: Settings, host: str | None
-) -> str:
+def content_security_policy(path: str, content_type: str, settings: Settings) -> str:
     """The policy of the response at ``path`` with ``content_type``."""
     if content_type.startswith("image/svg+xml"):
         return policy_text(SVG_POLICY)
     if path in API_DOCS:
         return policy_text(API_DOCS_POLICY)
     base = DASHBOARD_POLICY if is_dashboard(path) else PAGE_POLICY
-    return policy_text({**base, "connect-src": live_origins(settings, host)})
+    return policy_text({**base, "connect-src": live_origins(settings)})
+
+
+def relative_location(value: bytes, own: set[str]) -> bytes:
+    """A redirect's ``Location`` without scheme and host if it points at this server by a name
+    taken from the request (Starlette builds its trailing-slash and directory redirects from the
+    ``Host`` header): ``Host: evil.example`` must not send a browser to evil.example."""
+    target = urlsplit(value.decode("latin-1"))
+    if not target.netloc or target.netloc.lower() not in own:
+        return value
+    path = target.path or "/"
+    relative = path + (f"?{target.query}" if target.query else "")
+    # "//evil.example/x" would be absolute again: keep a single leading slash.
+    return ("/" + relative.lstrip("/")).encode("latin-1")
+
+
+def request_hosts(scope: Scope) -> set[str]:
+    """The names by which the request reached this server: its ``Host`` header and the address
+    it was received on (lower case)."""
+    names = set()
+    host = header(scope, b"host")
+    if host:
+        names.add(host.lower())
+    server = scope.get("server")
+    if server:
+        names |= {str(server[0]).lower(), f"{server[0]}:{server[1]}".lower()}
+    return names
 
 
 def is_dashboard(path: str) -> bool:
@@ -189,14 +215,14 @@ class SecurityMiddleware:
             await self.app(scope, receive, send)
             return
         path: str = scope.get("path", "")
-        host = header(scope, b"host")
+        own = request_hosts(scope)
         started = False
 
         async def send_secured(message: Message) -> None:
             nonlocal started
             if message["type"] == "http.response.start":
                 started = True
-                message["headers"] = self.secure_headers(path, host, message.get("headers", []))
+                message["headers"] = self.secure_headers(path, own, message.get("headers", []))
             await send(message)
 
         if unsafe_path(path):
@@ -216,12 +242,13 @@ class SecurityMiddleware:
                 raise  # the server still logs the error
 
     def secure_headers(
-        self, path: str, host: str | None, headers: list[tuple[bytes, bytes]]
+        self, path: str, own: set[str], headers: list[tuple[bytes, bytes]]
     ) -> list[tuple[bytes, bytes]]:
-        """The response's headers with the security headers added and its cookies hardened."""
+        """The response's headers with the security headers added, its cookies hardened and a
+        redirect to this server made relative (``own``: the names the request used)."""
         secure = self.settings.behind_tls
         out = [
-            (key, harden_cookie(value, secure) if key.lower() == b"set-cookie" else value)
+            (key, self.rewritten(key.lower(), value, own))
             for key, value in headers
             if not (is_private(path) and key.lower() == b"cache-control")
         ]
@@ -230,9 +257,7 @@ class SecurityMiddleware:
             (v.decode("latin-1") for k, v in out if k.lower() == b"content-type"), ""
         )
         added = {
-            b"content-security-policy": content_security_policy(
-                path, content_type, self.settings, host
-            ),
+            b"content-security-policy": content_security_policy(path, content_type, self.settings),
             b"x-content-type-options": "nosniff",
             b"x-frame-options": "DENY",
             b"referrer-policy": "same-origin",
@@ -245,6 +270,14 @@ class SecurityMiddleware:
             added[b"strict-transport-security"] = HSTS
         out += [(key, value.encode()) for key, value in added.items() if key not in present]
         return out
+
+    def rewritten(self, key: bytes, value: bytes, own: set[str]) -> bytes:
+        """A response header's value as it leaves: cookies hardened, redirects relative."""
+        if key == b"set-cookie":
+            return harden_cookie(value, self.settings.behind_tls)
+        if key == b"location":
+            return relative_location(value, own)
+        return value
 
 
 def has_error_handler(app: Any) -> bool:

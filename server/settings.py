@@ -28,7 +28,8 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = 8000
     public_url: str | None = None
-    """The address participants use (behind a proxy); default ``http://host:port``."""
+    """The address participants use (behind a proxy); default ``http://host:port``. The study
+    links and the pages' WebSocket origin are built from it, never from a request's ``Host``."""
     workers: int = Field(default_factory=lambda: os.cpu_count() or 1, ge=1)
     """Worker processes for env stepping, learning and frames (default: one per core)."""
     frame_pipeline: Literal["palette", "baseline"] = "palette"
@@ -86,6 +87,10 @@ class Settings(BaseSettings):
     """Threads that hash dashboard passwords (argon2), apart from the database thread."""
     login_hash_queue: int = Field(default=8, ge=0)
     """Logins that may wait for a hashing thread; more at once are refused at once (429)."""
+    api_docs: bool = False
+    """Serve FastAPI's interactive API documentation at ``/docs`` and ``/redoc``; its pages load
+    their scripts from a CDN (blank on a machine without internet access). The schema,
+    ``/openapi.json``, is served either way."""
     significance_level: float = Field(default=0.01, gt=0, lt=1)
     """The level of the results' Wilcoxon tests (thesis 5.3.1: 0.01)."""
     confidence_level: float = Field(default=0.8, gt=0, lt=1)

@@ -98,9 +98,11 @@ def withdraw(session: Session, participant_id: int, code: str) -> dict[str, Any]
     participant, slug = row
     typed = code.strip().upper()
     if typed != participant.code:
+        # Never name the right code: the confirmation is that the researcher has it.
         raise Mismatch(
-            f"code: type the participant's code {participant.code} to confirm"
-            + (f", not {typed!r}" if typed else "")
+            f"code: {typed!r} is not this participant's code; type the code they gave to confirm"
+            if typed
+            else "code: type the code the participant gave to confirm"
         )
     deleted = {}
     for name, model, where in _tables(participant_id):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import re
 
 import httpx
 from sqlalchemy import func, select
@@ -87,14 +88,15 @@ def test_a_withdrawal_deletes_every_row_of_the_participant_and_nothing_else(
     assert "delete all their data: 72 steps" in shown.text
     assert "Type the code RESU0001 to confirm" in shown.text
 
-    # A wrong code deletes nothing and says which code it takes.
+    # A wrong code deletes nothing and does not say which code it takes.
     wrong = admin_client.post(
         f"/admin/participants/{pid}/withdraw",
         data={"code": "RESU0002", "csrf_token": admin_client.csrf},
     )
     assert wrong.status_code == 400
-    expected = "type the participant&#39;s code RESU0001 to confirm, not &#39;RESU0002&#39;"
-    assert expected in wrong.text
+    error = re.search(r'data-testid="withdraw-error">([^<]*)<', wrong.text).group(1)
+    assert "&#39;RESU0002&#39; is not this participant&#39;s code" in error
+    assert "RESU0001" not in error
     assert totals(db) == before
 
     # The right code (as typed, in lower case) deletes the participant's rows, and only those.
@@ -133,7 +135,8 @@ def test_the_api_withdraws_with_the_csrf_token_and_the_code(app, admin_client):
     assert admin_client.delete(url, params={"code": "RESU0003"}).status_code == 403  # no CSRF
     csrf = {"X-CSRF-Token": admin_client.csrf}
     wrong = admin_client.delete(url, params={"code": "RESU0004"}, headers=csrf)
-    assert wrong.status_code == 400 and "RESU0003" in wrong.json()["detail"]
+    assert wrong.status_code == 400 and "RESU0003" not in wrong.json()["detail"]
+    assert "'RESU0004' is not this participant's code" in wrong.json()["detail"]
     done = admin_client.delete(url, params={"code": "RESU0003"}, headers=csrf)
     assert done.status_code == 200
     assert done.json() == {"code": "RESU0003", "study": "results", "deleted": held}

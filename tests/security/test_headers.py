@@ -15,7 +15,8 @@ PARTICIPANT_POLICY = {
     "script-src": "'self'",
     "style-src": "'self'",
     "img-src": "'self' data: blob:",
-    "connect-src": "'self' ws://testserver wss://testserver",
+    # The settings' address (host and port by default), never the request's Host header.
+    "connect-src": "'self' ws://127.0.0.1:8000 wss://127.0.0.1:8000",
     "frame-ancestors": "'none'",
     "base-uri": "'none'",
     "form-action": "'self'",
@@ -151,7 +152,7 @@ def test_the_live_socket_is_allowed_only_to_the_public_address(tmp_path):
 def test_a_forged_host_header_cannot_add_to_the_policy(guarded_app):
     response = TestClient(guarded_app).get("/", headers={"Host": "x; script-src *"})
     assert policy(response)["script-src"] == "'self'"
-    assert policy(response)["connect-src"] == "'self'"
+    assert policy(response)["connect-src"] == "'self' ws://127.0.0.1:8000 wss://127.0.0.1:8000"
 
 
 def cookie_attributes(header: str) -> dict[str, str]:

@@ -60,12 +60,13 @@ def start_server(db_path: Path, **overrides: Any) -> LiveServer:
     ``db_path`` names the database: the SQLite file, or on a PostgreSQL run the database made
     for it (``tests.database``); a second server on the same path finds the first one's data.
     """
-    defaults = {"seed_demo": False, "workers": 2, "grace_period": 3.0}
-    settings = Settings(**database_settings(db_path), **{**defaults, **overrides})
-    app = create_app(settings)
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
+    # The settings name the port, as `coachable serve` does: the pages' policy is built from it.
+    defaults = {"seed_demo": False, "workers": 2, "grace_period": 3.0, "port": port}
+    settings = Settings(**database_settings(db_path), **{**defaults, **overrides})
+    app = create_app(settings)
     config = uvicorn.Config(app, log_level="warning", **settings.websocket_options)
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
