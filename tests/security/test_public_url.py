@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 
+from server.admin.withdrawal import Mismatch, withdraw
 from server.db.models import Participant
 from tests.admin.conftest import form_csrf, log_in, make_app
 from tests.admin.seed import seed_study
@@ -58,13 +61,18 @@ def test_a_wrong_withdrawal_code_does_not_reveal_the_right_one(app, admin_client
     db = app.state.db
     seed_study(db)
     pid = db.call(lambda s: s.scalar(select(Participant.id).where(Participant.code == "RESU0003")))
-    csrf = {"X-CSRF-Token": admin_client.csrf}
-    wrong = admin_client.delete(
-        f"/api/admin/participants/{pid}", params={"code": "RESU0004"}, headers=csrf
+    with pytest.raises(Mismatch) as refused:  # what the page and the API say
+        db.call(withdraw, pid, "resu0004")
+    assert str(refused.value) == (
+        "code: 'RESU0004' is not this participant's code; type the code they gave to confirm"
     )
-    assert wrong.status_code == 400
-    assert "RESU0003" not in wrong.text
-    assert "'RESU0004' is not this participant's code" in wrong.json()["detail"]
+    page = admin_client.post(
+        f"/admin/participants/{pid}/withdraw",
+        data={"code": "RESU0004", "csrf_token": admin_client.csrf},
+    )
+    assert page.status_code == 400
+    error = re.search(r'data-testid="withdraw-error">([^<]*)<', page.text).group(1)
+    assert "RESU0004" in error and "RESU0003" not in error
 
 
 def test_the_cdn_loaded_api_docs_are_off_by_default(app):
