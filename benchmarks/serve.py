@@ -199,7 +199,13 @@ async def join(base: str, n: int) -> list[str]:
             r.raise_for_status()
             token = r.json()["token"]
             headers = {"Authorization": f"Bearer {token}"}
-            for page, answers in ((0, {"consent": True}), (1, {}), (2, {})):
+            demographics = {
+                "gender": "female",
+                "age": "21_29",
+                "education": "bachelor",
+                "rl_familiarity": "heard",
+            }
+            for page, answers in ((0, {"consent": True}), (1, demographics), (2, {})):
                 r = await client.post(
                     f"/api/participant/pages/{page}", json={"answers": answers}, headers=headers
                 )
@@ -335,6 +341,8 @@ def lost_rows(db_path: Path, window: Window) -> tuple[int, int]:
     """Acknowledged events missing from the database; painted steps without a step row."""
     import sqlite3
 
+    from server.participants.service import token_hash
+
     with sqlite3.connect(db_path) as con:
         stored = {r[0] for r in con.execute("SELECT client_id FROM interaction")}
         steps = set(
@@ -349,7 +357,10 @@ def lost_rows(db_path: Path, window: Window) -> tuple[int, int]:
     last = {}
     for token, run, episode, step in window.painted:
         last[token] = max(last.get(token, (0, 0, -1)), (run, episode, step))
-    missing = [p for p in window.painted if p[1:] != last[p[0]] and p not in steps]
+    # The database has each token's hash only (migration 0007).
+    missing = [
+        p for p in window.painted if p[1:] != last[p[0]] and (token_hash(p[0]), *p[1:]) not in steps
+    ]
     return len(window.acked - stored), len(missing)
 
 
@@ -373,6 +384,9 @@ def measure(
             "COACHABLE_FRAME_PIPELINE": pipeline.removesuffix("+deflate"),
             "COACHABLE_WS_COMPRESSION": str(pipeline.endswith("+deflate")).lower(),
             "COACHABLE_SEED_DEMO": "false",
+            # Every page joins from this machine within seconds.
+            "COACHABLE_JOINS_PER_ADDRESS": "100000",
+            "COACHABLE_JOINS_PER_STUDY": "100000",
             "PYTHONPATH": str(ROOT),
         }
         server = subprocess.Popen(

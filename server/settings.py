@@ -91,6 +91,13 @@ class Settings(BaseSettings):
     """Serve FastAPI's interactive API documentation at ``/docs`` and ``/redoc``; its pages load
     their scripts from a CDN (blank on a machine without internet access). The schema,
     ``/openapi.json``, is served either way."""
+    joins_per_address: int = Field(default=5, ge=1)
+    """Participants one client address may create within ``join_window_s`` (each of a lab's
+    computers has its own address); a script that joins faster is answered 429."""
+    joins_per_study: int = Field(default=60, ge=1)
+    """Participants all addresses together may create in one study within ``join_window_s``."""
+    join_window_s: float = Field(default=60.0, gt=0)
+    """Seconds over which joins are counted."""
     significance_level: float = Field(default=0.01, gt=0, lt=1)
     """The level of the results' Wilcoxon tests (thesis 5.3.1: 0.01)."""
     confidence_level: float = Field(default=0.8, gt=0, lt=1)

@@ -7,9 +7,17 @@ dropped after each test module, once its servers are gone.
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from tests.database import ON_POSTGRES, SQLITE_ONLY, drop_databases
+
+# The suite joins many participants from 127.0.0.1 within seconds, in servers it starts itself
+# too (coachable serve); the join limit's own tests set their limits
+# (tests/participants/test_join_limit.py).
+os.environ.setdefault("COACHABLE_JOINS_PER_ADDRESS", "1000000")
+os.environ.setdefault("COACHABLE_JOINS_PER_STUDY", "1000000")
 
 
 def pytest_configure(config: pytest.Config) -> None:

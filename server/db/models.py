@@ -156,8 +156,10 @@ class Participant(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("study.id", ondelete="CASCADE"), index=True)
-    token: Mapped[str] = mapped_column(String(64), unique=True)
-    """The secret that identifies the participant's browser (``secrets.token_urlsafe(32)``)."""
+    token_hash: Mapped[str] = mapped_column("token", String(64), unique=True)
+    """SHA-256 (hex) of the secret that identifies the participant's browser
+    (``secrets.token_urlsafe(32)``), which only the browser keeps: a copy of the database opens
+    no participant's session (migration 0007 hashed the tokens stored before)."""
     code: Mapped[str] = mapped_column(String(16), unique=True)
     """The anonymous ID code shown to the participant, who copies it into the forms."""
     external_id: Mapped[str | None] = mapped_column(String(200), nullable=True)

@@ -13,9 +13,10 @@ thesis's texts and forms.
 
 from __future__ import annotations
 
-import contextlib
 import json
-from collections.abc import Callable
+import math
+import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -32,6 +33,7 @@ from server.deps import DbDep
 from server.forms.schema import Form, load_template, localize, templates, validate_answers
 from server.i18n import default_catalog, negotiate
 from server.participants.flow import Page
+from server.participants.join_limit import JoinLimitDep, client_address
 from server.participants.service import (
     PageError,
     code_due,
@@ -49,7 +51,12 @@ from server.studies.service import condition_kinds, get_study
 TEMPLATES = Path(__file__).resolve().parents[2] / "web" / "templates"
 REDIRECT_DELAY_S = 5
 """Seconds the thank-you page stays before it sends the participant to the study's redirect."""
-UNAVAILABLE_STATUS = {"unknown_study": 404, "study_closed": 409, "study_full": 409}
+UNAVAILABLE_STATUS = {
+    "unknown_study": 404,
+    "study_closed": 409,
+    "study_full": 409,
+    "too_many_joins": 429,
+}
 
 router = APIRouter(include_in_schema=False)
 _jinja = Environment(loader=FileSystemLoader(TEMPLATES), autoescape=select_autoescape(default=True))
@@ -156,6 +163,50 @@ def page_form(study: Study, participant: Participant, page: Page) -> Form | None
             return own
         return final_form(ordered_conditions(study, participant), own)
     return None
+
+
+ANSWERS_TOTAL = 200_000
+"""Characters all text answers of one page may have together (each question has its own
+``max_length`` too): what a page stores is bounded whatever the form says."""
+
+
+def answers_length(answers: Mapping[str, Any]) -> int:
+    """Characters of the text in ``answers``: the texts, the chosen options, the ids."""
+    total = 0
+    for question_id, value in answers.items():
+        values = value if isinstance(value, list) else [value]
+        total += len(question_id) + sum(len(v) for v in values if isinstance(v, str))
+    return total
+
+
+def page_answers(
+    study: Study, participant: Participant, page: Page, raw: Mapping[str, Any], lang: str
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """The clean answers of ``page`` and an error message per question id: the one check of
+    what a participant submits, for the HTML forms and the JSON API alike.
+
+    A form page's answers are checked against its form (``validate_answers``: no unknown
+    question, an offered option, a point of the scale, a number in range, required answers
+    given, texts within their length); the consent page takes ``consent`` only, the
+    instructions nothing. Together the texts may have ``ANSWERS_TOTAL`` characters.
+    """
+    catalog = default_catalog()
+    length = answers_length(raw)
+    if length > ANSWERS_TOTAL:
+        message = catalog.t(lang, "form.errors.too_much", max=ANSWERS_TOTAL, length=length)
+        return {}, {"answers": message}
+    form = page_form(study, participant, page)
+    if form is not None:
+        return validate_answers(form, raw, lang)
+    expected = {"consent"} if page.kind == "consent" else set()
+    unknown = {
+        question_id: catalog.t(lang, "form.errors.unknown_question")
+        for question_id in raw
+        if question_id not in expected
+    }
+    if page.kind in ("consent", "instructions"):
+        return ({} if unknown else dict(raw)), unknown
+    return dict(raw), {}  # training and done: no form, refused by submit_page
 
 
 def consent_paragraphs(study: Study, lang: str) -> list[str] | None:
@@ -307,7 +358,9 @@ async def study_link(slug: str, request: Request, db: DbDep) -> Response:
         if visit.full:
             return unavailable(visit, slug, "study_full")
         return language_page(visit, slug, request.query_params.get("pid"))
-    return render_page(View(visit.lang, slug, study.name), study, participant, visit.code_due)
+    view = View(visit.lang, slug, study.name)
+    token = request.cookies.get(token_cookie(slug), "")
+    return render_page(view, study, participant, visit.code_due, token=token)
 
 
 def language_page(visit: Visit, slug: str, pid: str | None, error: str | None = None) -> Response:
@@ -333,10 +386,13 @@ def render_page(
     code_due: bool,
     answers: dict[str, Any] | None = None,
     errors: dict[str, str] | None = None,
+    token: str = "",
 ) -> HTMLResponse:
     """The participant's current page, with the answers and errors of a refused submission.
 
     ``code_due``: the participant has consented and the consent page shows the ID code.
+    ``token``: the browser's own token (from its cookie), which the training page hands to
+    its live socket; the database has only its hash.
     """
     page = current_page(participant)
     pages = participant_pages(participant)
@@ -366,7 +422,7 @@ def render_page(
         info = study_info(condition.env)
         return view.render(
             "training.html",
-            token=participant.token,
+            token=token,
             env_title=info.title.get(view.lang, info.title["en"]),
             messages=json.dumps(training_bundle(view.lang), ensure_ascii=False).replace(
                 "</", "<\\/"
@@ -384,24 +440,31 @@ def render_page(
 
 
 @router.post("/s/{slug}/join")
-async def join(slug: str, request: Request, db: DbDep) -> Response:
+async def join(slug: str, request: Request, db: DbDep, limiter: JoinLimitDep) -> Response:
     """Join with the chosen language (and the recruiting platform's ``pid``); once per browser.
 
-    The study's cap is checked in the transaction that adds the participant, so two joins for
-    the last place cannot both get it: the other one is shown that the study is full.
+    The study's cap is checked in the transaction that adds the participant, and again when
+    they consent (only then do they take a place): the other one of two for the last place is
+    shown that the study is full. Beyond the joins an address or the study may make per
+    window, the page asks to wait (429).
     """
     visit = await _load(request, db, slug)
     if visit.participant is not None:
         return _redirect(slug)
     if visit.study is None:
         return unavailable(visit, slug, "unknown_study")
+    wait = limiter.admit(client_address(request), slug, time.monotonic())
+    if wait > 0:
+        refused = unavailable(visit, slug, "too_many_joins")
+        refused.headers["Retry-After"] = str(math.ceil(wait))
+        return refused
     fields = form_fields(await request.body())
     language = (fields.get("language") or [""])[0]
     pid = (fields.get("pid") or [""])[0].strip()[:200] or None
 
     def create(session: Session) -> str:
         study = get_study(session, slug)
-        return create_participant(session, study, language, pid).token
+        return create_participant(session, study, language, pid)[1]
 
     try:
         token = await db.run(create)
@@ -448,19 +511,23 @@ async def _participant_step(
     participant: Participant,
     step: Callable[[Session, Participant, int], object],
     index: int,
+    passes: set[str] | frozenset[str] = frozenset(),
 ) -> None:
     """Run ``step(session, participant, index)`` on the participant's row, locked, once.
 
     A step that no longer fits (a second submission) finds the participant further and
-    changes nothing.
+    changes nothing; a ``PageError`` whose code is in ``passes`` is raised to the caller.
     """
 
     def run(session: Session) -> None:
         found = session.get(Participant, participant.id, with_for_update=True)
         step(session, found, index)
 
-    with contextlib.suppress(PageError):
+    try:
         await db.run(run)
+    except PageError as err:
+        if err.code in passes:
+            raise
 
 
 @router.post("/s/{slug}/pages/{index}")
@@ -480,16 +547,18 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
             return render_page(
                 view, study, participant, False, errors={"consent": view.t("consent.must_agree")}
             )
-        await _participant_step(db, participant, give_consent, index)
+        try:
+            await _participant_step(db, participant, give_consent, index, passes={"study_full"})
+        except PageError:  # the last place went to someone who consented first
+            return unavailable(visit, slug, "study_full")
         return _redirect(slug)
-    if form is not None:
-        answers, errors = validate_answers(form, raw, visit.lang)
-        if errors:
-            return render_page(view, study, participant, False, answers=raw, errors=errors)
-    elif page.kind == "instructions":
-        answers = {}
-    else:
+    if form is None and page.kind != "instructions":
         return _redirect(slug)
+    if form is None:
+        raw = {}  # the instructions' form has no fields; a stray one is not an answer
+    answers, errors = page_answers(study, participant, page, raw, visit.lang)
+    if errors:
+        return render_page(view, study, participant, False, answers=raw, errors=errors)
 
     def store(session: Session, found: Participant, at: int) -> None:
         submit_page(session, found, at, answers)

@@ -2,23 +2,29 @@
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Request
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FiniteFloat
 from sqlalchemy.orm import Session
 
-from server.db.models import Participant
+from server.db.models import Participant, Study
 from server.deps import CurrentParticipant, DbDep
+from server.participants.join_limit import JoinLimitDep, client_address
+from server.participants.pages import page_answers
 from server.participants.service import (
     PageError,
     create_participant,
+    current_page,
     describe_participant,
     submit_page,
 )
 from server.studies.service import get_study
 
 router = APIRouter(prefix="/api", tags=["participants"])
+TOO_MANY_JOINS = "too many participants joined from this address or this study just now; try again"
 
 
 def storable(text: str) -> str:
@@ -60,13 +66,25 @@ def _join(session: Session, slug: str, join: Join) -> dict[str, Any]:
     study = get_study(session, slug)
     if study is None:
         raise PageError("unknown_study", f"no study called {slug!r}")
-    participant = create_participant(session, study, join.language, join.external_id)
-    return {"token": participant.token, **describe_participant(participant)}
+    participant, token = create_participant(session, study, join.language, join.external_id)
+    return {"token": token, **describe_participant(participant)}
 
 
 @router.post("/studies/{slug}/participants", status_code=201)
-async def join(slug: str, body: Join, db: DbDep) -> dict[str, Any]:
-    """Join a study: a token for the browser, the anonymous code and the first page."""
+async def join(
+    slug: str, body: Join, request: Request, db: DbDep, limiter: JoinLimitDep
+) -> dict[str, Any]:
+    """Join a study: a token for the browser, the anonymous code and the first page.
+
+    429 with ``Retry-After`` beyond the joins an address or the study may make per window.
+    """
+    wait = limiter.admit(client_address(request), slug, time.monotonic())
+    if wait > 0:
+        raise HTTPException(
+            429,
+            {"code": "too_many_joins", "message": TOO_MANY_JOINS},
+            {"Retry-After": str(math.ceil(wait))},
+        )
     try:
         return await db.run(_join, slug, body)
     except PageError as err:
@@ -81,10 +99,24 @@ async def me(participant: CurrentParticipant) -> dict[str, Any]:
     return describe_participant(participant)
 
 
+class AnswersRefused(ValueError):
+    """Answers that the page's form does not take; ``errors`` names each field."""
+
+    def __init__(self, errors: dict[str, str]) -> None:
+        super().__init__("; ".join(f"answers.{field}: {error}" for field, error in errors.items()))
+        self.errors = errors
+
+
 def _submit(
     session: Session, participant_id: int, index: int, answers: dict[str, Any]
 ) -> dict[str, Any]:
     participant = session.get(Participant, participant_id, with_for_update=True)
+    if index == participant.progress:  # another page is refused as wrong_page below
+        study = session.get(Study, participant.study_id)
+        page = current_page(participant)
+        answers, errors = page_answers(study, participant, page, answers, participant.language)
+        if errors:
+            raise AnswersRefused(errors)
     submit_page(session, participant, index, answers)
     return describe_participant(participant)
 
@@ -93,8 +125,12 @@ def _submit(
 async def submit(
     index: int, body: Submission, participant: CurrentParticipant, db: DbDep
 ) -> dict[str, Any]:
-    """Submit the current page's answers (once); returns the participant's new state."""
+    """Submit the current page's answers (once), checked as the page's HTML form checks them;
+    returns the participant's new state. 422 names every refused answer."""
     try:
         return await db.run(_submit, participant.id, index, body.answers)
+    except AnswersRefused as err:
+        detail = {"code": "invalid_answers", "message": str(err), "errors": err.errors}
+        raise HTTPException(422, detail) from None
     except PageError as err:
         raise HTTPException(409, {"code": err.code, "message": str(err)}) from None

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import random
 import secrets
 from typing import Any
@@ -67,16 +68,32 @@ def _new_code(session: Session) -> str:
             return code
 
 
-def participant_count(session: Session, study: Study) -> int:
-    """How many participants have joined ``study``."""
+def joined_count(session: Session, study: Study) -> int:
+    """How many participants have joined ``study``, consented or not."""
     count = session.scalar(
         select(func.count(Participant.id)).where(Participant.study_id == study.id)
     )
     return int(count or 0)
 
 
+def participant_count(session: Session, study: Study) -> int:
+    """How many participants of ``study`` have consented: those its cap counts.
+
+    A join alone takes no place, so a script that joins without going on fills no study.
+    """
+    consented = select(QuestionnaireResponse.participant_id).where(
+        QuestionnaireResponse.name == "consent"
+    )
+    count = session.scalar(
+        select(func.count(Participant.id)).where(
+            Participant.study_id == study.id, Participant.id.in_(consented)
+        )
+    )
+    return int(count or 0)
+
+
 def is_full(session: Session, study: Study) -> bool:
-    """True when the study has a participant cap and that many participants have joined."""
+    """True when the study has a participant cap and that many participants have consented."""
     cap = study.participant_cap
     return cap is not None and participant_count(session, study) >= cap
 
@@ -100,10 +117,17 @@ def _hold_places(session: Session, study: Study) -> tuple[bool, int | None]:
     return bool(row.is_open), row.participant_cap
 
 
+def token_hash(token: str) -> str:
+    """What the database keeps of a participant's token: its SHA-256, as for the dashboard's
+    session cookies (server/admin/accounts.py)."""
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
 def create_participant(
     session: Session, study: Study, language: str = "en", external_id: str | None = None
-) -> Participant:
-    """A new participant of ``study`` with a secret token, an anonymous code and an order.
+) -> tuple[Participant, str]:
+    """A new participant of ``study`` with an anonymous code and an order; the participant and
+    their secret token, which only its hash is stored of (so it is returned only here).
 
     PageError ``study_closed`` or ``study_full`` when the study takes nobody (more).
     """
@@ -112,12 +136,13 @@ def create_participant(
         raise PageError("study_closed", f"the study {study.slug!r} does not take participants")
     if language not in study.languages:
         raise PageError("bad_language", f"language {language!r} is not one of {study.languages}")
-    count = participant_count(session, study)
-    if cap is not None and count >= cap:
+    if cap is not None and participant_count(session, study) >= cap:
         raise PageError("study_full", f"the study {study.slug!r} has its {cap} participants")
+    count = joined_count(session, study)
+    token = new_token()
     participant = Participant(
         study_id=study.id,
-        token=new_token(),
+        token_hash=token_hash(token),
         code=_new_code(session),
         external_id=external_id,
         language=language,
@@ -126,12 +151,12 @@ def create_participant(
     )
     session.add(participant)
     session.flush()
-    return participant
+    return participant, token
 
 
 def participant_by_token(session: Session, token: str) -> Participant | None:
-    """The participant whose browser holds ``token``."""
-    return session.scalar(select(Participant).where(Participant.token == token))
+    """The participant whose browser holds ``token`` (looked up by its hash)."""
+    return session.scalar(select(Participant).where(Participant.token_hash == token_hash(token)))
 
 
 def participant_pages(participant: Participant) -> list[Page]:
@@ -200,7 +225,18 @@ def give_consent(session: Session, participant: Participant, index: int) -> None
     if page.kind != "consent":
         raise PageError("wrong_page", f"page {index} is the {page.kind} page, not the consent")
     if not answered(session, participant, index):
+        _take_place(session, participant)
         _store_answers(session, participant, index, page, {"consent": True})
+
+
+def _take_place(session: Session, participant: Participant) -> None:
+    """Count the participant against the study's cap, who is consenting now; PageError
+    ``study_full`` if the places went to others who consented first (the study's row is
+    locked until the consent is stored, as for a join)."""
+    study = session.get(Study, participant.study_id)
+    _, cap = _hold_places(session, study)
+    if cap is not None and participant_count(session, study) >= cap:
+        raise PageError("study_full", f"the study {study.slug!r} has its {cap} participants")
 
 
 def code_due(session: Session, participant: Participant) -> bool:
@@ -233,6 +269,8 @@ def submit_page(
         return advance(participant)
     if page.kind == "consent" and answers.get("consent") is not True:
         raise PageError("no_consent", "the study needs the participant's consent to go on")
+    if page.kind == "consent":
+        _take_place(session, participant)
     if page.kind in QUESTIONNAIRES:
         _store_answers(session, participant, index, page, answers)
     return advance(participant)

@@ -16,6 +16,7 @@ from server.db.models import (
     Study,
     TrainingRun,
 )
+from server.participants.service import token_hash
 from tests.server.conftest import add_study, fast_condition
 
 PARTICIPANTS = 5
@@ -47,7 +48,7 @@ def _fill(session: Any, slug: str, rng: random.Random) -> None:
     for p in range(PARTICIPANTS):
         participant = Participant(
             study_id=study.id,
-            token=f"{slug}-token-{p}",
+            token_hash=token_hash(f"{slug}-token-{p}"),
             code=f"{slug[:4].upper()}{p:04d}",
             condition_order=[0, 1],
             progress=9,

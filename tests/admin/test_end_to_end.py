@@ -32,7 +32,7 @@ from coachable.cli import main
 from server.admin.deps import COOKIE
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 from tests.database import database_arg
-from tests.server.conftest import LiveServer, start_server
+from tests.server.conftest import DEMOGRAPHICS, LiveServer, start_server
 from tests.web.conftest import browser  # noqa: F401 - the headless Chromium fixture
 
 SHOTS = Path(__file__).resolve().parents[2] / "artifacts" / "screenshots"
@@ -48,7 +48,7 @@ TIMEOUT = 30_000  # ms Playwright waits for anything on a page
 WAIT = 180.0  # s the test waits for the participants and the evaluations
 ANSWERS = {
     "consent": {"consent": True},
-    "demographics": {"gender": "female", "age": "21_29", "rl_familiarity": "heard"},
+    "demographics": DEMOGRAPHICS,
     "instructions": {},
     "impression": {"impression": "it learned"},
     "final": {"easier": "advice", "better_results": "advice"},

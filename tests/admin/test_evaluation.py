@@ -26,6 +26,7 @@ from server.evaluation.queue import FIRST_SEED, retry_failed, study_progress
 from server.evaluation.worker import EvaluationWorker, run_pending
 from server.live.sim_client import SimulatedPage
 from server.live.store import end_run, save_checkpoint
+from server.participants.service import token_hash
 from server.studies.service import create_study, get_study
 from server.studies.spec import ConditionSpec, EvaluationSpec, StudySpec
 from tests.admin.conftest import make_app
@@ -68,7 +69,7 @@ def ended_run(db, slug: str, agent: bytes, position: int = 0, kind: str = "train
         study = get_study(session, slug)
         participant = Participant(
             study_id=study.id,
-            token=secrets.token_urlsafe(16),
+            token_hash=token_hash(secrets.token_urlsafe(16)),
             code=secrets.token_hex(4).upper(),
             condition_order=list(range(len(study.conditions))),
         )
@@ -293,7 +294,7 @@ def test_a_live_run_that_ends_starts_its_evaluation_at_once(tmp_path):
                 select(Evaluation)
                 .join(TrainingRun, Evaluation.run_id == TrainingRun.id)
                 .join(Participant, TrainingRun.participant_id == Participant.id)
-                .where(Participant.token == token)
+                .where(Participant.token_hash == token_hash(token))
             ).all()
 
         deadline = time.monotonic() + 60

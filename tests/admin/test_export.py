@@ -20,6 +20,7 @@ from envs.teachers import make_oracle
 from envs.teachers.oracle_teacher import make_teacher
 from server.db.models import Condition, Episode, Participant, Step, Study, TrainingRun
 from server.export.minari import dataset_ids, minari_format, name_part
+from server.participants.service import token_hash
 from server.studies.service import get_study
 from tests.admin.conftest import make_app
 from tests.admin.seed import EPISODES, PARTICIPANTS, RUNS, seed_study
@@ -110,7 +111,10 @@ def play_study(db) -> None:
         study = get_study(session, PLAYED)
         for p in range(2):
             participant = Participant(
-                study_id=study.id, token=f"played-{p}", code=f"PLAY{p:04d}", condition_order=[0, 1]
+                study_id=study.id,
+                token_hash=token_hash(f"played-{p}"),
+                code=f"PLAY{p:04d}",
+                condition_order=[0, 1],
             )
             session.add(participant)
             session.flush()

@@ -26,7 +26,7 @@ NUMBERS = {"negative": -1.5, "count": -3}
 
 
 def seeded(session, slug: str) -> None:
-    participant = create_participant(session, get_study(session, slug), "en", PID)
+    participant, _ = create_participant(session, get_study(session, slug), "en", PID)
     session.add(
         QuestionnaireResponse(
             participant_id=participant.id,

@@ -27,6 +27,7 @@ from server.admin.monitor import step_rate
 from server.db.models import Episode, Interaction, Participant, Step, TrainingRun
 from server.live.protocol import decode_frame
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
+from server.participants.service import token_hash
 from tests.admin.conftest import PASSWORD, USERNAME, log_in
 from tests.server.conftest import (
     LiveServer,
@@ -60,7 +61,9 @@ def admin_cookie(server: LiveServer) -> str:
 def participant_id(server: LiveServer, token: str) -> int:
     """The id of the participant holding ``token``."""
     return server.db.call(
-        lambda s: s.scalar(select(Participant.id).where(Participant.token == token))
+        lambda s: s.scalar(
+            select(Participant.id).where(Participant.token_hash == token_hash(token))
+        )
     )
 
 
@@ -280,7 +283,7 @@ def interactions_of(session: Any, token: str) -> list[Interaction]:
             select(Interaction)
             .join(TrainingRun, TrainingRun.id == Interaction.run_id)
             .join(Participant, Participant.id == TrainingRun.participant_id)
-            .where(Participant.token == token)
+            .where(Participant.token_hash == token_hash(token))
         )
     )
 
@@ -291,7 +294,7 @@ def sent_times(session: Any, token: str, first: int) -> list[float]:
         select(Episode.id)
         .join(TrainingRun, TrainingRun.id == Episode.run_id)
         .join(Participant, Participant.id == TrainingRun.participant_id)
-        .where(Participant.token == token)
+        .where(Participant.token_hash == token_hash(token))
         .order_by(Episode.id)
     )
     return list(

@@ -41,6 +41,7 @@ from server.live.agent_host import observation_list
 from server.live.protocol import decode_frame
 from server.live.sim_client import Network, OracleBehaviour
 from server.live.store import FAMILIARIZATION_MAX_STEPS
+from server.participants.service import token_hash
 from tests.admin.conftest import PASSWORD, USERNAME, log_in, make_app
 from tests.admin.test_monitor import WAIT, RecordingPage, admin_cookie, participant_id
 from tests.server.conftest import LiveServer, add_study, fast_condition, join_training, start_server
@@ -85,7 +86,7 @@ def record_episode(session: Any, env_name: str, seed: int, steps: int) -> int:
     )
     participant = Participant(
         study_id=study.id,
-        token=f"token-{env_name}-{seed}",
+        token_hash=token_hash(f"token-{env_name}-{seed}"),
         code=f"{env_name[:4].upper()}{seed:04d}",
         condition_order=[0],
     )
@@ -295,7 +296,7 @@ def episodes_of(server: LiveServer, token: str) -> list[Episode]:
                 select(Episode)
                 .join(TrainingRun, TrainingRun.id == Episode.run_id)
                 .join(Participant, Participant.id == TrainingRun.participant_id)
-                .where(Participant.token == token)
+                .where(Participant.token_hash == token_hash(token))
                 .order_by(Episode.index)
             )
         )

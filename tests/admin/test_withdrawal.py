@@ -24,6 +24,7 @@ from server.db.models import (
     TrainingRun,
 )
 from server.live.sim_client import SimulatedPage
+from server.participants.service import token_hash
 from tests.admin.conftest import PASSWORD, USERNAME, form_csrf, make_app
 from tests.admin.seed import seed_study
 from tests.database import database_arg
@@ -151,7 +152,9 @@ def test_a_participant_training_now_is_not_withdrawn_until_their_session_ends(tm
         add_study(server.db, "busy", fast_condition(episodes_per_run=1))
         token = join_training(server.url, "busy")
         pid = server.db.call(
-            lambda s: s.scalar(select(Participant.id).where(Participant.token == token))
+            lambda s: s.scalar(
+                select(Participant.id).where(Participant.token_hash == token_hash(token))
+            )
         )
         code = server.db.call(lambda s: s.get(Participant, pid).code)
 

@@ -16,6 +16,7 @@ from sqlalchemy import select
 from server.db.models import Participant
 from server.live.connection import ABUSE, RateLimit
 from server.live.sim_client import OracleBehaviour
+from server.participants.service import token_hash
 from tests.hostile.conftest import BackgroundPage, RawPage
 from tests.server.conftest import LiveServer, add_study, fast_condition, join_training, start_server
 from tests.server.test_live import run_rows
@@ -79,7 +80,9 @@ def server_connection(flood: Flood) -> Any:
     """The server's side of the flooding participant's socket (its counters), once the page's
     hello has attached it (a frame seen by the page is not yet proof on a loaded machine)."""
     with flood.server.db.sessions() as session:
-        pid = session.scalar(select(Participant.id).where(Participant.token == flood.token))
+        pid = session.scalar(
+            select(Participant.id).where(Participant.token_hash == token_hash(flood.token))
+        )
     deadline = time.monotonic() + 30
     while True:
         session = flood.server.app.state.hub.sessions.get(pid)

@@ -28,9 +28,10 @@ from server.admin.accounts import create_admin, open_session
 from server.admin.deps import COOKIE
 from server.app import create_app
 from server.db.models import Participant, QuestionnaireResponse
+from server.participants.service import token_hash
 from server.settings import Settings
 from tests.database import database_settings
-from tests.server.conftest import add_study, fast_condition
+from tests.server.conftest import DEMOGRAPHICS, add_study, fast_condition
 
 SLUG = "fuzzed"
 EXAMPLES = 15
@@ -58,7 +59,7 @@ def _join(app: Any, pages: int) -> str:
             r.raise_for_status()
             token = r.json()["token"]
             headers = {"Authorization": f"Bearer {token}"}
-            answers = ({"consent": True}, {"age": "21-29"}, {})
+            answers = ({"consent": True}, DEMOGRAPHICS, {})
             for page in range(pages):
                 r = await client.post(
                     f"/api/participant/pages/{page}",
@@ -228,7 +229,9 @@ def test_hostile_answers_are_refused_with_422_and_not_stored(app, body):
     token = _join(app, 1)  # on the demographics page, which stores its answers
 
     def state(session: Any) -> tuple[int, int]:
-        participant = session.scalar(select(Participant).where(Participant.token == token))
+        participant = session.scalar(
+            select(Participant).where(Participant.token_hash == token_hash(token))
+        )
         answers = session.scalar(
             select(func.count(QuestionnaireResponse.id)).where(
                 QuestionnaireResponse.participant_id == participant.id

@@ -19,6 +19,7 @@ from sqlalchemy import func, select
 
 from server.db.models import Participant, QuestionnaireResponse, TrainingRun
 from server.live.sim_client import OracleBehaviour
+from server.participants.service import token_hash
 from tests.hostile.conftest import BackgroundPage, RawPage
 from tests.server.conftest import LiveServer, add_study, fast_condition, join_training, start_server
 from tests.server.test_live import run_rows
@@ -70,7 +71,9 @@ def page_a(study: Study) -> Iterator[RawPage]:
 def participant(server: LiveServer, token: str) -> Participant:
     """The participant with ``token``, as stored."""
     with server.db.sessions() as session:
-        found = session.scalar(select(Participant).where(Participant.token == token))
+        found = session.scalar(
+            select(Participant).where(Participant.token_hash == token_hash(token))
+        )
         session.expunge_all()
     return found
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import sqlite3
 import stat
@@ -12,6 +13,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import select, text, update
 
 from server.app import create_app
+from server.db.migrate import upgrade
 from server.db.models import Participant, QuestionnaireResponse
 from server.participants.service import create_participant
 from server.settings import Settings
@@ -72,7 +74,7 @@ def test_an_existing_world_readable_database_is_made_private_when_opened(tmp_pat
 
 def joined_with_markers(session) -> str:
     """A participant with distinctive text in their answers, pid and code; their token."""
-    participant = create_participant(session, get_study(session, "forgotten"), "en", PID)
+    participant, _ = create_participant(session, get_study(session, "forgotten"), "en", PID)
     session.execute(update(Participant).where(Participant.id == participant.id).values(code=CODE))
     session.add(
         QuestionnaireResponse(
@@ -118,3 +120,47 @@ def test_a_withdrawn_participant_is_in_no_byte_of_the_database_wal_or_shm(tmp_pa
                 assert marker.encode() not in content, f"{marker} is still in {f.name}"
     finally:
         db.close()
+
+
+def stored_tokens(db) -> list[str]:
+    return db.call(lambda s: list(s.scalars(select(text("token")).select_from(Participant))))
+
+
+def test_the_database_holds_only_the_hash_of_a_participant_token(tmp_path):
+    app = make_app(tmp_path / "hashed.db")
+    add_study(app.state.db, "hashed", fast_condition())
+    client = TestClient(app)
+    token = client.post("/api/studies/hashed/participants", json={"language": "en"}).json()[
+        "token"
+    ]
+    stored = stored_tokens(app.state.db)
+    assert stored == [hashlib.sha256(token.encode()).hexdigest()]
+    assert token.encode() not in (tmp_path / "hashed.db-wal").read_bytes()
+    me = client.get("/api/participant", headers={"Authorization": f"Bearer {token}"})
+    assert me.status_code == 200
+    # A copy of the database opens no session: the stored value is no token.
+    copied = client.get("/api/participant", headers={"Authorization": f"Bearer {stored[0]}"})
+    assert copied.status_code == 401
+    app.state.db.close()
+
+
+def test_the_migration_hashes_the_tokens_stored_before(tmp_path):
+    path = tmp_path / "older.db"
+    app = make_app(path)
+    add_study(app.state.db, "older", fast_condition())
+    app.state.db.call(lambda s: create_participant(s, get_study(s, "older"), "en"))
+    old_token = "x" * 43  # what 0006 stored: the token itself
+
+    def back_to_0006(session):
+        session.execute(text("UPDATE participant SET token = :t"), {"t": old_token})
+        session.execute(text("UPDATE alembic_version SET version_num = '0006'"))
+
+    app.state.db.call(back_to_0006)
+    app.state.db.close()
+    upgrade(f"sqlite:///{path}")
+    upgraded = create_app(Settings(**database_settings(path), seed_demo=False, workers=1))
+    assert stored_tokens(upgraded.state.db) == [hashlib.sha256(old_token.encode()).hexdigest()]
+    client = TestClient(upgraded)
+    me = client.get("/api/participant", headers={"Authorization": f"Bearer {old_token}"})
+    assert me.status_code == 200, "a participant who joined before the upgrade keeps their place"
+    upgraded.state.db.close()

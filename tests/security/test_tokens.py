@@ -42,7 +42,7 @@ def test_the_servers_secrets_are_unguessable():
 def test_participant_tokens_are_unguessable(guarded_app):
     def join_many(session):
         study = session.scalar(select(Study).where(Study.slug == STUDY))
-        return [create_participant(session, study).token for _ in range(JOINED)]
+        return [create_participant(session, study)[1] for _ in range(JOINED)]
 
     tokens = guarded_app.state.db.call(join_many)
     assert len(tokens) == JOINED

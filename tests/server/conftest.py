@@ -120,6 +120,15 @@ def add_study(db: Any, slug: str, *conditions: ConditionSpec, evaluation_episode
     db.call(create_study, spec)
 
 
+DEMOGRAPHICS = {
+    "gender": "female",
+    "age": "21_29",
+    "education": "bachelor",
+    "rl_familiarity": "heard",
+}
+"""Answers that the default demographics form takes (every required question answered)."""
+
+
 def join_training(base_url: str, slug: str, client: httpx.Client | None = None) -> str:
     """A new participant of ``slug``, moved on to the first training page; their token.
 
@@ -132,7 +141,7 @@ def join_training(base_url: str, slug: str, client: httpx.Client | None = None) 
         r.raise_for_status()
         token = r.json()["token"]
         headers = {"Authorization": f"Bearer {token}"}
-        for page, answers in ((0, {"consent": True}), (1, {"age": "21-29"}), (2, {})):
+        for page, answers in ((0, {"consent": True}), (1, DEMOGRAPHICS), (2, {})):
             r = client.post(
                 f"/api/participant/pages/{page}", json={"answers": answers}, headers=headers
             )

@@ -87,9 +87,9 @@ def test_a_participant_goes_through_the_pages_once_in_order(app):
     assert again.status_code == 409 and again.json()["detail"]["code"] == "wrong_page"
     demographics = {
         "gender": "female",
-        "age": "21-29",
+        "age": "21_29",
         "education": "bachelor",
-        "rl": "heard of it",
+        "rl_familiarity": "heard",
     }
     assert call(
         app, "POST", "/api/participant/pages/1", json={"answers": demographics}, headers=auth

@@ -13,6 +13,7 @@ from agents.evaluation import evaluate
 from envs import make_env
 from server.db.models import Checkpoint, Episode, Interaction, Participant, Step, TrainingRun
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
+from server.participants.service import token_hash
 from tests.server.conftest import add_study, fast_condition, join_training, start_server
 
 
@@ -20,7 +21,9 @@ def run_rows(db, token):
     """The participant's runs, episodes (by run), steps (by episode) and interactions."""
 
     def load(session):
-        pid = session.scalar(select(Participant.id).where(Participant.token == token))
+        pid = session.scalar(
+            select(Participant.id).where(Participant.token_hash == token_hash(token))
+        )
         runs = list(
             session.scalars(
                 select(TrainingRun)
@@ -58,7 +61,9 @@ def run_rows(db, token):
 def participant_id(db, token: str) -> int:
     """The id of the participant with ``token``."""
     return db.call(
-        lambda session: session.scalar(select(Participant.id).where(Participant.token == token))
+        lambda session: session.scalar(
+            select(Participant.id).where(Participant.token_hash == token_hash(token))
+        )
     )
 
 

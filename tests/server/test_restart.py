@@ -108,7 +108,7 @@ def step_row(episode_id: int, index: int) -> dict:
 def an_episode(session) -> int:
     """A run with one episode for a new participant of the study ``writer``; its id."""
     study = session.scalar(select(Study).where(Study.slug == "writer"))
-    participant = create_participant(session, study)
+    participant, _ = create_participant(session, study)
     run = TrainingRun(
         participant_id=participant.id,
         condition_id=study.conditions[0].id,
