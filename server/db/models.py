@@ -145,6 +145,10 @@ class Condition(Base):
     resettable: Mapped[bool] = mapped_column(Boolean, default=False)
     stoppable: Mapped[bool] = mapped_column(Boolean, default=False)
     countdown_s: Mapped[float] = mapped_column(default=5.0)
+    playout: Mapped[str] = mapped_column(String(16), default="adaptive")
+    """``adaptive`` (the page's playout buffer) or ``off`` (frames painted as they come)."""
+    playout_max_ms: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    """The most the playout buffer delays a frame, ms; None: one step wait."""
 
     study: Mapped[Study] = relationship(back_populates="conditions")
 

@@ -201,6 +201,9 @@ class Welcome(_Message):
     resumed: bool
     t: float
     """The server's clock, ms."""
+    playout_max_ms: int | None
+    """The most the page's playout buffer delays a frame, ms; None: no buffer, every frame is
+    painted as soon as it is decoded."""
 
 
 class Ping(_Message):

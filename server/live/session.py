@@ -198,6 +198,7 @@ class LiveSession:
             stoppable=c.stoppable,
             resumed=resumed,
             t=self.hub.clock.now() * 1000.0,
+            playout_max_ms=c.playout_max_ms,
         )
 
     async def attach(self, conn: Connection, hello: Hello) -> None:

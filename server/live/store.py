@@ -29,7 +29,7 @@ from server.db.models import (
 )
 from server.evaluation.queue import queue_evaluation
 from server.participants.service import advance, current_page, participant_by_token
-from server.studies.service import condition_kinds
+from server.studies.service import condition_kinds, condition_playout_ms
 
 FAMILIARIZATION_MAX_STEPS = 100_000
 """The familiarization ends at the goal or when the participant has understood, not at the
@@ -66,6 +66,8 @@ class LiveCondition:
     resettable: bool
     stoppable: bool
     countdown: float
+    playout_max_ms: int | None
+    """The most the page's playout buffer delays a frame, ms; None: the buffer is off."""
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,7 @@ def _live_condition(condition: Condition) -> LiveCondition:
         resettable=condition.resettable,
         stoppable=condition.stoppable,
         countdown=condition.countdown_s,
+        playout_max_ms=condition_playout_ms(condition),
     )
 
 

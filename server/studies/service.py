@@ -93,7 +93,17 @@ def describe_condition(condition: Condition) -> dict[str, Any]:
         "resettable": condition.resettable,
         "stoppable": condition.stoppable,
         "countdown_s": condition.countdown_s,
+        "playout": condition.playout,
+        "playout_max_ms": condition.playout_max_ms,
     }
+
+
+def condition_playout_ms(condition: Condition) -> int | None:
+    """The most the training page's playout buffer delays a frame of ``condition``, ms (one step
+    wait unless the study says); None: the buffer is off, frames are painted as they come."""
+    if condition.playout == "off":
+        return None
+    return condition.step_wait_ms if condition.playout_max_ms is None else condition.playout_max_ms
 
 
 def describe_study(study: Study, base_url: str) -> dict[str, Any]:

@@ -19,6 +19,8 @@ KINDS: dict[str, tuple[str, ...]] = {
     "both": ("feedback", "advice"),
 }
 """The events each interaction kind lets a participant send (a veto comes with the env)."""
+Playout = Literal["adaptive", "off"]
+"""How the training page paints the frames it is sent (``ConditionSpec.playout``)."""
 
 
 def _numbers(value: Any, path: str) -> Iterator[tuple[str, float]]:
@@ -56,6 +58,12 @@ class ConditionSpec(BaseModel):
     resettable: bool = False
     stoppable: bool = False
     countdown_s: Annotated[float, Field(ge=0, le=600)] = 5.0
+    playout: Playout = "adaptive"
+    """How the training page paints the frames: ``adaptive``, each at the server's send time plus
+    a delay that covers the network's recent jitter (a steady pace behind a jittery network);
+    ``off``, each as soon as it arrives."""
+    playout_max_ms: Annotated[int, Field(ge=0, le=60_000)] | None = None
+    """The most ``adaptive`` delays a frame, ms; None: one step wait."""
 
     @model_validator(mode="after")
     def _check(self) -> ConditionSpec:
