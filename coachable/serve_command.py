@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
+import logging
+import re
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from server.settings import Settings
 
@@ -70,6 +73,54 @@ def settings_from(args: argparse.Namespace) -> Settings:
     return Settings(**overrides)
 
 
+APP_LOGGERS = ("server", "coachable", "envs", "agents")
+"""The application's own loggers (``logging.getLogger(__name__)`` in these packages)."""
+LOG_FORMAT = "%(asctime)s %(levelprefix)s %(name)s: %(message)s"
+
+
+class RedactCodes(logging.Filter):
+    """Replaces the value of any ``code`` query parameter in uvicorn's access log lines.
+
+    The API takes a withdrawal's code in the body, and refuses it in the URL; the refused
+    request's URL would still be logged with the code, which links the log to the forms.
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        if isinstance(args, tuple) and len(args) > 2 and isinstance(args[2], str):
+            redacted = CODE_PARAMETER.sub(r"\1code=[redacted]", args[2])
+            if redacted != args[2]:
+                record.args = (*args[:2], redacted, *args[3:])
+        return True
+
+
+CODE_PARAMETER = re.compile(r"([?&])code=[^&#\s]*")
+
+
+def logging_config() -> dict[str, Any]:
+    """uvicorn's logging, with the application's loggers at INFO to stderr beside it (the
+    withdrawals, the closed abusive sockets, the database's retries) and the access log's
+    ``code`` parameters redacted."""
+    from uvicorn.config import LOGGING_CONFIG
+
+    config = copy.deepcopy(LOGGING_CONFIG)
+    config["formatters"]["app"] = {
+        "()": "uvicorn.logging.DefaultFormatter",
+        "fmt": LOG_FORMAT,
+        "use_colors": None,
+    }
+    config["handlers"]["app"] = {
+        "formatter": "app",
+        "class": "logging.StreamHandler",
+        "stream": "ext://sys.stderr",
+    }
+    for name in APP_LOGGERS:
+        config["loggers"][name] = {"handlers": ["app"], "level": "INFO", "propagate": False}
+    config.setdefault("filters", {})["redact_codes"] = {"()": RedactCodes}
+    config["handlers"]["access"]["filters"] = ["redact_codes"]
+    return config
+
+
 def run(args: argparse.Namespace) -> int:
     """Start the server; prints the participant link of every open study."""
     import uvicorn
@@ -101,6 +152,7 @@ def run(args: argparse.Namespace) -> int:
         host=settings.host,
         port=settings.port,
         log_level="info",
+        log_config=logging_config(),
         **settings.websocket_options,
     )
     return 0

@@ -156,7 +156,7 @@ async def participants_page(
     withdrawn: Annotated[str | None, Query(max_length=16)] = None,
 ) -> Response:
     """The participants, newest first, each linked to their runs and episodes (``withdrawn``:
-    the code of a participant whose data was just deleted)."""
+    a participant's data was just deleted; the URL names no code, since access logs keep it)."""
     rows = await db.run(participant_list, study)
     return page(
         "participants.html",

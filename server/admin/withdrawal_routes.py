@@ -6,8 +6,9 @@ import logging
 from typing import Annotated, Any
 from urllib.parse import urlencode
 
-from fastapi import APIRouter, Form, HTTPException, Query, Request
+from fastapi import APIRouter, Form, HTTPException, Request
 from fastapi.responses import RedirectResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
 
 from server.admin.deps import CurrentAdmin
 from server.admin.monitor import app_hub
@@ -41,9 +42,10 @@ async def withdrawn(
         result = await withdraw_now(db, participant_id, code)
     except LookupError as err:
         raise HTTPException(404, str(err)) from None
+    # The code is not logged: it would tie the log to the forms the participant filled in.
     log.info(
-        "participant %s of study %s withdrawn by %s: %s",
-        result["code"],
+        "participant #%d of study %s withdrawn by %s: %s",
+        participant_id,
         result["study"],
         admin.username,
         ", ".join(f"{n} {name}" for name, n in result["deleted"].items()),
@@ -78,8 +80,23 @@ async def withdraw_form(
         if err.status_code != 409:
             raise
         return await participant_page_with(db, admin, participant_id, err.detail, 409)
-    query = urlencode({"study": result["study"], "withdrawn": result["code"]})
+    # No code in the URL: the access log keeps every URL.
+    query = urlencode({"study": result["study"], "withdrawn": "1"})
     return RedirectResponse(f"/admin/participants?{query}", status_code=303)
+
+
+class Confirmation(BaseModel):
+    """The body of a withdrawal through the API: the participant's code, to confirm."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    code: Annotated[str, Field(max_length=32, description="the participant's code")]
+
+
+CODE_IN_URL = (
+    'send the participant\'s code in the request body, as JSON {"code": "..."}, not in the URL '
+    "(which access logs keep)"
+)
 
 
 @router.delete("/api/admin/participants/{participant_id}")
@@ -88,10 +105,15 @@ async def api_withdraw(
     request: Request,
     admin: CurrentAdmin,
     db: DbDep,
-    code: Annotated[str, Query(description="the participant's code, to confirm")],
+    body: Confirmation | None = None,
 ) -> dict[str, Any]:
-    """Delete a participant and all their data (a withdrawal); the rows deleted, by kind."""
+    """Delete a participant and all their data (a withdrawal); the rows deleted, by kind.
+
+    The code comes in the body (``{"code": "..."}``); a code in the query is refused (400).
+    """
+    if "code" in request.query_params or body is None:
+        raise HTTPException(400, CODE_IN_URL)
     try:
-        return await withdrawn(request, admin, db, participant_id, code)
+        return await withdrawn(request, admin, db, participant_id, body.code)
     except Mismatch as err:
         raise HTTPException(400, str(err)) from None

@@ -107,9 +107,10 @@ def test_a_withdrawal_deletes_every_row_of_the_participant_and_nothing_else(
         follow_redirects=False,
     )
     assert done.status_code == 303
-    assert done.headers["location"] == "/admin/participants?study=results&withdrawn=RESU0001"
+    # No code in the URL, which the access log keeps.
+    assert done.headers["location"] == "/admin/participants?study=results&withdrawn=1"
     listed = admin_client.get(done.headers["location"])
-    assert "Participant RESU0001 was withdrawn" in listed.text
+    assert "The participant was withdrawn" in listed.text
     assert ">RESU0001<" not in listed.text and ">RESU0002<" in listed.text
     after = totals(db)
     for model, name in TABLES.items():
@@ -123,7 +124,8 @@ def test_a_withdrawal_deletes_every_row_of_the_participant_and_nothing_else(
     results = admin_client.get("/api/admin/studies/results/results")
     assert results.status_code == 200 and results.json()["participants"] == 4
     logged = [r.getMessage() for r in caplog.records]
-    assert any("RESU0001 of study results withdrawn by researcher" in m for m in logged)
+    assert any(f"participant #{pid} of study results withdrawn by researcher" in m for m in logged)
+    assert not any("RESU0001" in m for m in logged), "the code is in no log line"
     assert any("72 steps" in m for m in logged)
 
 
@@ -133,15 +135,21 @@ def test_the_api_withdraws_with_the_csrf_token_and_the_code(app, admin_client):
     pid = db.call(lambda s: s.scalar(select(Participant.id).where(Participant.code == "RESU0003")))
     held = db.call(held_data, pid)
     url = f"/api/admin/participants/{pid}"
-    assert admin_client.delete(url, params={"code": "RESU0003"}).status_code == 403  # no CSRF
+
+    def delete(code: str, **kwargs):
+        return admin_client.request("DELETE", url, json={"code": code}, **kwargs)
+
+    assert delete("RESU0003").status_code == 403  # no CSRF
     csrf = {"X-CSRF-Token": admin_client.csrf}
-    wrong = admin_client.delete(url, params={"code": "RESU0004"}, headers=csrf)
+    in_url = admin_client.delete(url, params={"code": "RESU0003"}, headers=csrf)
+    assert in_url.status_code == 400 and "request body" in in_url.json()["detail"]
+    wrong = delete("RESU0004", headers=csrf)
     assert wrong.status_code == 400 and "RESU0003" not in wrong.json()["detail"]
     assert "'RESU0004' is not this participant's code" in wrong.json()["detail"]
-    done = admin_client.delete(url, params={"code": "RESU0003"}, headers=csrf)
+    done = delete("RESU0003", headers=csrf)
     assert done.status_code == 200
     assert done.json() == {"code": "RESU0003", "study": "results", "deleted": held}
-    again = admin_client.delete(url, params={"code": "RESU0003"}, headers=csrf)
+    again = delete("RESU0003", headers=csrf)
     assert again.status_code == 404
 
 
@@ -169,8 +177,8 @@ def test_a_participant_training_now_is_not_withdrawn_until_their_session_ends(tm
                 page = SimulatedPage(server.ws_url, token)
                 await page.open()
                 await page.wait_paint(lambda p: p.step >= 3)
-                refused = await client.delete(
-                    f"/api/admin/participants/{pid}", params={"code": code}, headers=csrf
+                refused = await client.request(
+                    "DELETE", f"/api/admin/participants/{pid}", json={"code": code}, headers=csrf
                 )
                 await page.close()
                 # The page has gone; once the grace period is over the session ends.
@@ -178,8 +186,8 @@ def test_a_participant_training_now_is_not_withdrawn_until_their_session_ends(tm
                 while pid in server.app.state.hub.sessions:
                     assert asyncio.get_running_loop().time() < deadline
                     await asyncio.sleep(0.2)
-                done = await client.delete(
-                    f"/api/admin/participants/{pid}", params={"code": code}, headers=csrf
+                done = await client.request(
+                    "DELETE", f"/api/admin/participants/{pid}", json={"code": code}, headers=csrf
                 )
                 return refused, done
 
