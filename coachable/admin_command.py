@@ -28,12 +28,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_database_option(parser)
 
 
+NO_TERMINAL = (
+    "password: standard input is not a terminal, so there is no one to ask; pass the password "
+    "on the first line of standard input with --password-stdin, e.g. "
+    "`coachable admin create NAME --password-stdin < password.txt`"
+)
+
+
 def read_password(from_stdin: bool) -> str:
-    """The new password: one line of stdin, or typed twice at a prompt."""
+    """The new password: one line of stdin, or typed twice at a prompt (on a terminal only)."""
     if from_stdin:
         return sys.stdin.readline().rstrip("\n")
-    password = getpass.getpass("password: ")
-    if getpass.getpass("again: ") != password:
+    if not sys.stdin.isatty():
+        raise ValueError(NO_TERMINAL)
+    try:
+        password = getpass.getpass("password: ")
+        again = getpass.getpass("again: ")
+    except EOFError:
+        raise ValueError("password: none given (the input ended)") from None
+    if again != password:
         raise ValueError("password: the two entries differ")
     return password
 
@@ -42,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
     """Create the account in the study database (migrating the embedded file first)."""
     from server.admin.accounts import create_admin
 
-    settings = settings_from(args)
     password = read_password(args.password_stdin)
+    settings = settings_from(args)
     with study_database(settings) as db:
         account = db.call(create_admin, args.username, password)
     print(f"created dashboard account {account.username!r}")

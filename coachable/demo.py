@@ -9,6 +9,7 @@ from PIL import Image
 
 from agents.episode import Episode, run_episode
 from agents.registry import ALGORITHMS, make_agent
+from coachable.plurals import counted
 from envs import ENVS, make_env, study_info
 from envs.frames import frame_with_overlay
 from envs.teachers import make_oracle
@@ -107,5 +108,5 @@ def run(args: argparse.Namespace) -> int:
         loop=0,
         **({"optimize": False} if args.format == "gif" else {}),
     )
-    print(f"wrote {path} ({len(frames)} frames)")
+    print(f"wrote {path} ({counted(len(frames), 'frames')})")
     return 0

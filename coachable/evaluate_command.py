@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 
+from coachable.plurals import counted
 from coachable.serve_command import add_database_option, settings_from, study_database
 
 
@@ -44,5 +45,5 @@ def run(args: argparse.Namespace) -> int:
             print(f"queued again: {requeued} left running, {retried} failed")
         with tqdm(total=sum(n for _, n in jobs), unit="episode", desc="evaluating") as bar:
             outcome = run_pending(db, study_id, on_episodes=lambda _job, n: bar.update(n))
-    print(f"evaluated {outcome['done']} runs, {outcome['failed']} failed")
+    print(f"evaluated {counted(outcome['done'], 'runs')}, {outcome['failed']} failed")
     return 1 if outcome["failed"] else 0

@@ -6,6 +6,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from coachable.failures import install_hint
+from coachable.plurals import counted
 from coachable.serve_command import add_database_option, settings_from, study_database
 
 MINARI_FOLDER = "minari"
@@ -20,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--minari",
         action="store_true",
         help=f"also write one Minari dataset per condition into OUT/{MINARI_FOLDER} "
-        "(needs the minari extra: pip install 'coachable[minari]')",
+        f"(needs the minari extra; {install_hint('minari')})",
     )
     add_database_option(parser)
 
@@ -30,24 +32,29 @@ def run(args: argparse.Namespace) -> int:
     from server.export.minari import MinariUnavailable, export_minari, minari_format
     from server.export.tables import tables_for_slug, write_export
 
+    if args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out: {args.out} is a file; name the folder to write into")
     settings = settings_from(args)
     if args.minari:
         try:
             minari_format()
         except MinariUnavailable as err:
-            raise ValueError(f"minari: {err}") from None
+            raise ValueError(f"minari: {err}; {install_hint('minari')}") from None
     with study_database(settings) as db:
         tables = db.call(tables_for_slug, args.study)
     if tables is None:
         raise ValueError(f"study: no study called {args.study!r}")
     written = write_export(args.out, tables)
-    counts = ", ".join(f"{len(rows)} {name}" for name, rows in tables.items())
-    print(f"wrote {len(written)} files to {args.out}: {counts}")
+    counts = ", ".join(counted(len(rows), name) for name, rows in tables.items())
+    print(f"wrote {counted(len(written), 'files')} to {args.out}: {counts}")
     if args.minari:
         folder = args.out / MINARI_FOLDER
         datasets = export_minari(settings.url, args.study, folder)
         for d in datasets:
-            print(f"wrote {d['dataset_id']}: {d['episodes']} episodes, {d['steps']} steps")
+            print(
+                f"wrote {d['dataset_id']}: {counted(d['episodes'], 'episodes')}, "
+                f"{counted(d['steps'], 'steps')}"
+            )
         if not datasets:
             print("no Minari dataset: no condition has a finished episode yet")
         print(f"load them with MINARI_DATASETS_PATH={folder.resolve()}")

@@ -7,6 +7,7 @@ import dataclasses
 import sys
 from pathlib import Path
 
+from coachable.plurals import counted
 from simulation.backends import BACKENDS
 from simulation.experiment import Experiment, load_experiment
 
@@ -124,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
         experiment, args.out, figures=not args.no_figures, **backend_options(args)
     )
     print(
-        f"{experiment.name}: {outcome.computed} runs computed, {outcome.reused} reused "
+        f"{experiment.name}: {counted(outcome.computed, 'runs')} computed, {outcome.reused} reused "
         f"from {args.out}",
         file=sys.stderr,
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from coachable.plurals import counted
 from coachable.simulate_command import add_backend_arguments, backend_options, experiment_from_args
 from simulation.experiment import SCORES
 
@@ -37,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
         experiment, parse_grid(args.grid), args.out, score=args.score, **backend_options(args)
     )
     print(
-        f"{experiment.name}: {outcome.computed} runs computed, {outcome.reused} reused "
+        f"{experiment.name}: {counted(outcome.computed, 'runs')} computed, {outcome.reused} reused "
         f"from {args.out}",
         file=sys.stderr,
     )

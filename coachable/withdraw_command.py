@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 
+from coachable.plurals import counted
 from coachable.serve_command import add_database_option, settings_from, study_database
 
 
@@ -46,4 +47,4 @@ def run(args: argparse.Namespace) -> int:
 
 def listing(counts: dict[str, int]) -> str:
     """``72 steps, 30 interactions, ...``."""
-    return ", ".join(f"{n} {name}" for name, n in counts.items())
+    return ", ".join(counted(n, name) for name, n in counts.items())

@@ -145,6 +145,7 @@ def test_admin_create_command(tmp_path, monkeypatch, capsys):
     import io
 
     db = tmp_path / "cli.db"
+    assert main(["db", "upgrade", "--db", database_arg(db)]) == 0
     monkeypatch.setattr("sys.stdin", io.StringIO("a long enough password\n"))
     assert main(["admin", "create", "alice", "--password-stdin", "--db", database_arg(db)]) == 0
     assert "alice" in capsys.readouterr().out

@@ -16,6 +16,8 @@ from tests.database import database_arg
 
 def admin_create(db, monkeypatch, capsys, username: str, password: str) -> tuple[int, str]:
     """``coachable admin create USERNAME --password-stdin``: its exit code and what it printed."""
+    assert main(["db", "upgrade", "--db", database_arg(db)]) == 0  # admin create needs one
+    capsys.readouterr()
     monkeypatch.setattr("sys.stdin", io.StringIO(password + "\n"))
     code = main(["admin", "create", username, "--password-stdin", "--db", database_arg(db)])
     out = capsys.readouterr()
