@@ -1,13 +1,14 @@
 """``coachable withdraw STUDY CODE``: delete a participant who withdrew, with all their data.
 
 The same as the participant page's *Withdraw* in the dashboard, for a lab that works from the
-command line. The participant should not be training at the time: a server running their
-session could not store what follows and would tell their page so.
+command line. Refused, as in the dashboard, while a live server process on the database holds
+the participant's session (its heartbeat says so, ``server.live.presence``).
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 
 from coachable.plurals import counted
 from coachable.serve_command import add_database_option, settings_from, study_database
@@ -26,12 +27,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Delete the participant's rows; print how many of each kind went."""
     from server.admin.withdrawal import held_data, participant_by_code, withdraw
+    from server.live.presence import sessions_elsewhere
 
-    with study_database(settings_from(args)) as db:
+    settings = settings_from(args)
+    with study_database(settings) as db:
         try:
             participant_id = db.call(participant_by_code, args.study, args.code)
         except LookupError as err:
             raise ValueError(str(err)) from None
+        fresh_since = time.time() - settings.presence_stale_s
+        training = db.call(sessions_elsewhere, None, fresh_since, participant_id)
+        if training:
+            raise ValueError(
+                f"the participant is training right now on server process "
+                f"{training[0].process.name}; withdraw them once their session has ended"
+            )
         if args.dry_run:
             held = db.call(held_data, participant_id)
             print(f"would delete participant {args.code.strip().upper()} and {listing(held)}")

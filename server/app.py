@@ -18,6 +18,7 @@ from fastapi import FastAPI, Request, Response, WebSocket
 from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 
+from server.admin.monitor import local_figures
 from server.admin.routes import router as admin_router
 from server.db.engine import Database
 from server.db.migrate import prepare
@@ -25,6 +26,7 @@ from server.evaluation.worker import EvaluationWorker
 from server.live.clock import ServerClock
 from server.live.connection import live_endpoint
 from server.live.hub import LiveHub
+from server.live.presence import Presence
 from server.live.workers import WorkerPool
 from server.live.writer import StepWriter
 from server.participants.routes import router as participants_router
@@ -69,11 +71,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         writer.start()
         evaluations = app.state.evaluations = EvaluationWorker(db, settings.evaluation_poll)
         await evaluations.start()
-        app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock, evaluations.wake)
+        hub = app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock, evaluations.wake)
+        # The heartbeat that shows this process's live sessions to the others on the database.
+        presence = app.state.presence = Presence.of(
+            settings, db, app.state.clock.now, lambda: local_figures(hub)
+        )
+        await presence.start()
         freeze_heap()
         try:
             yield
         finally:
+            await presence.close()
             await app.state.hub.close()
             await writer.close()
             await pool.close()

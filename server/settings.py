@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import AliasChoices, Field
+from pydantic import AliasChoices, Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -98,6 +98,18 @@ class Settings(BaseSettings):
     """Participants all addresses together may create in one study within ``join_window_s``."""
     join_window_s: float = Field(default=60.0, gt=0)
     """Seconds over which joins are counted."""
+    internal_url: str | None = None
+    """Where the other server processes on the database reach this one (the live view's
+    relay), e.g. ``http://10.0.0.5:8001``; default ``http://host:port`` (loopback when the
+    process listens on every interface)."""
+    internal_secret: SecretStr | None = Field(default=None, min_length=32)
+    """A secret shared by every server process on one database (32 characters or more): it
+    signs the short-lived tokens with which one process opens another's live view. None: a
+    live view shows the sessions of its own process only."""
+    presence_interval_s: float = Field(default=1.0, gt=0, le=5.0)
+    """Seconds between two heartbeats of this process and its live sessions in the database."""
+    presence_stale_s: float = Field(default=5.0, gt=0)
+    """Seconds after its last heartbeat at which another process counts as gone (killed)."""
     significance_level: float = Field(default=0.01, gt=0, lt=1)
     """The level of the results' Wilcoxon tests (thesis 5.3.1: 0.01)."""
     confidence_level: float = Field(default=0.8, gt=0, lt=1)

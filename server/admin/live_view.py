@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+from collections.abc import Callable
 from typing import Any
 from urllib.parse import urlsplit
 
@@ -147,9 +148,13 @@ class LiveView:
             await self.send(json.dumps({**row, **where, "live": self.caught_up}))
         self.caught_up = True
 
-    async def run(self, reader: asyncio.Task[str]) -> None:
-        """Forward the session's messages until the viewer goes away or sends something."""
-        while not reader.done():
+    async def run(
+        self, reader: asyncio.Task[str], until: Callable[[], bool] = lambda: False
+    ) -> None:
+        """Forward the session's messages until the viewer goes away or sends something (or
+        ``until()``: the participant trains on another process)."""
+        self.followed = False  # a view that comes back from a relay says where it is again
+        while not reader.done() and not until():
             for data in self.follow():
                 await self.send(data)
             now = self.hub.clock.now()

@@ -1,7 +1,8 @@
-"""The live monitor's figures: every live session of this server process where it is.
+"""The live monitor's figures: every live session of every server process where it is.
 
-The monitor reads the live sessions of this process (``LiveHub.sessions``) on the event loop
-and adds from the database what the sessions do not keep: the participant's page and study, and
+The monitor reads the live sessions of this process (``LiveHub.sessions``) on the event loop,
+those of the other live processes from their last heartbeat (``server.live.presence``), and
+adds from the database what the sessions do not keep: the participant's page and study, and
 the interactions committed in the current episode.
 """
 
@@ -16,6 +17,7 @@ from sqlalchemy.orm import Session
 
 from server.db.models import Interaction, Participant, Study
 from server.live.hub import LiveHub
+from server.live.presence import Presence, sessions_elsewhere
 from server.live.scheduler import lateness_summary
 from server.live.session import EpisodeState, LiveSession
 from server.participants.service import current_page, participant_pages
@@ -186,17 +188,63 @@ def watched_participants(
     return people, interaction_counts(session, episode_ids)
 
 
-async def live_rows(hub: LiveHub | None, db: Any) -> list[dict[str, Any]]:
-    """One row per live session of this server: the monitor's table."""
-    if hub is None:
-        return []
+def local_figures(hub: LiveHub) -> dict[int, dict[str, Any]]:
+    """The figures of this process's live sessions, by participant (what its heartbeat
+    publishes for the other processes' monitors)."""
     now, loop_time = hub.clock.now(), asyncio.get_running_loop().time()
-    rows = [session_figures(s, now, loop_time) for s in list(hub.sessions.values())]
-    people, counts = await db.run(
-        watched_participants,
+    return {pid: session_figures(s, now, loop_time) for pid, s in list(hub.sessions.items())}
+
+
+def monitored(
+    session: Session,
+    local: list[dict[str, Any]],
+    me: str | None,
+    fresh_since: float,
+    now: float,
+) -> tuple[list[dict[str, Any]], dict[int, dict[str, Any]], dict[int, Counter[str]]]:
+    """The other live processes' sessions as monitor rows (none a local row has; none at all
+    without ``me``, a process that publishes no heartbeat), then what the database adds to
+    every row (``watched_participants``)."""
+    here = {row["participant_id"] for row in local}
+    remote = []
+    others = [] if me is None else sessions_elsewhere(session, me, fresh_since)
+    for other in others:
+        if other.participant_id in here:
+            continue  # moved here; or two old processes, the newest figures first
+        here.add(other.participant_id)
+        row = {**other.figures, "process": other.process.public()}
+        row["age_s"] = max(0.0, now - other.updated)
+        remote.append(row)
+    rows = local + remote
+    people, counts = watched_participants(
+        session,
         [r["participant_id"] for r in rows],
         [r["episode_id"] for r in rows if r["episode_id"] is not None],
     )
+    return remote, people, counts
+
+
+async def live_rows(
+    hub: LiveHub | None, db: Any, presence: Presence | None = None
+) -> list[dict[str, Any]]:
+    """One row per live session of every live server process: the monitor's table.
+
+    Each row names the process that holds the session (``process``, None without a presence);
+    another process's figures are ``age_s`` seconds old (its last heartbeat).
+    """
+    if hub is None:
+        return []
+    rows = list(local_figures(hub).values())
+    me = None if presence is None else presence.me
+    for row in rows:
+        row["process"] = None if me is None else me.public()
+        row["age_s"] = 0.0
+    now = hub.clock.now()
+    fresh_since = now - (presence.stale_after if presence else 0.0)
+    remote, people, counts = await db.run(
+        monitored, rows, None if me is None else me.id, fresh_since, now
+    )
+    rows += remote
     for row in rows:
         person = people.get(row["participant_id"], {})
         before = person.pop("frames_before", {"sent": 0, "shown": 0, "dropped": 0})
@@ -219,3 +267,8 @@ async def live_rows(hub: LiveHub | None, db: Any) -> list[dict[str, Any]]:
 def app_hub(app: Any) -> LiveHub | None:
     """The app's live hub (None when the app runs without its lifespan, as in some tests)."""
     return getattr(app.state, "hub", None)
+
+
+def app_presence(app: Any) -> Presence | None:
+    """The app's heartbeat (None when the app runs without its lifespan)."""
+    return getattr(app.state, "presence", None)

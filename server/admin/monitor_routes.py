@@ -14,8 +14,10 @@ from sqlalchemy.orm import Session
 from starlette.websockets import WebSocketDisconnect
 
 from server.admin.deps import CurrentAdmin
+from server.admin.internal_token import HEADER, verify
+from server.admin.live_relay import watch
 from server.admin.live_view import LiveView, refuse_input, websocket_admin
-from server.admin.monitor import app_hub, live_rows
+from server.admin.monitor import app_hub, app_presence, live_rows
 from server.admin.templates import page
 from server.db.models import Participant, Study
 from server.deps import DbDep
@@ -26,11 +28,12 @@ router = APIRouter(tags=["admin"])
 
 @router.get("/api/admin/live")
 async def api_live(request: Request, admin: CurrentAdmin, db: DbDep) -> dict[str, Any]:
-    """Every live session of this server with its progress and connection health."""
+    """Every live session of every live server process on the database, with its progress,
+    its connection health and the process that holds it."""
     hub = app_hub(request.app)
     return {
         "t": request.app.state.clock.now(),
-        "participants": await live_rows(hub, db),
+        "participants": await live_rows(hub, db, app_presence(request.app)),
     }
 
 
@@ -59,11 +62,24 @@ async def live_page(participant_id: int, admin: CurrentAdmin, db: DbDep) -> Resp
     return page("live.html", admin=admin, p=target)
 
 
+def relayed_to_us(websocket: WebSocket, participant_id: int) -> bool:
+    """True if another server process opened this live view with a valid internal token."""
+    app = websocket.app
+    presence, secret = app_presence(app), app.state.settings.internal_secret
+    if presence is None or secret is None:
+        return False
+    token = websocket.headers.get(HEADER)
+    now = app.state.clock.now()
+    return verify(secret.get_secret_value(), token, presence.me.id, participant_id, now)
+
+
 @router.websocket("/ws/admin/live/{participant_id}")
 async def live_socket(websocket: WebSocket, participant_id: int) -> None:
-    """Mirror one participant's frames and phase messages to a logged-in researcher."""
+    """Mirror one participant's frames and phase messages to a logged-in researcher, from
+    whichever server process holds their session (``server.admin.live_relay``)."""
     await websocket.accept()
-    if await websocket_admin(websocket) is None:
+    internal = relayed_to_us(websocket, participant_id)
+    if not internal and await websocket_admin(websocket) is None:
         await websocket.close(CLOSE_POLICY, "log in to the dashboard first")
         return
     hub = app_hub(websocket.app)
@@ -72,8 +88,13 @@ async def live_socket(websocket: WebSocket, participant_id: int) -> None:
         return
     view = LiveView(websocket, hub, participant_id)
     reader = asyncio.create_task(refuse_input(websocket))
+    secret = websocket.app.state.settings.internal_secret
     try:
-        await view.run(reader)
+        if internal:  # another process relays: this process's own session only
+            await view.run(reader)
+        else:
+            plain = None if secret is None else secret.get_secret_value()
+            await watch(view, app_presence(websocket.app), plain, reader)
     except (WebSocketDisconnect, RuntimeError, OSError):
         pass
     finally:

@@ -11,11 +11,12 @@ from fastapi.responses import RedirectResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from server.admin.deps import CurrentAdmin
-from server.admin.monitor import app_hub
+from server.admin.monitor import app_hub, app_presence
 from server.admin.replay_routes import found_participant
 from server.admin.templates import page
 from server.admin.withdrawal import Mismatch, held_data, withdraw_now
 from server.deps import DbDep
+from server.live.presence import sessions_elsewhere
 
 router = APIRouter(tags=["admin"])
 log = logging.getLogger(__name__)
@@ -26,17 +27,24 @@ TRAINING_NOW = (
 )
 
 
-def training_now(request: Request, participant_id: int) -> bool:
-    """True while this server runs the participant's live session."""
+async def training_now(request: Request, db: Any, participant_id: int) -> bool:
+    """True while this server process, or another live one on the database, runs the
+    participant's live session (the others as of their last heartbeat)."""
     hub = app_hub(request.app)
-    return hub is not None and participant_id in hub.sessions
+    if hub is not None and participant_id in hub.sessions:
+        return True
+    presence = app_presence(request.app)
+    me = None if presence is None else presence.me.id
+    stale = request.app.state.settings.presence_stale_s
+    fresh_since = request.app.state.clock.now() - stale
+    return bool(await db.run(sessions_elsewhere, me, fresh_since, participant_id))
 
 
 async def withdrawn(
     request: Request, admin: Any, db: Any, participant_id: int, code: str
 ) -> dict[str, Any]:
     """Delete the participant's data; HTTPException 404 / 409, ``Mismatch`` for a wrong code."""
-    if training_now(request, participant_id):
+    if await training_now(request, db, participant_id):
         raise HTTPException(409, TRAINING_NOW)
     try:
         result = await withdraw_now(db, participant_id, code)

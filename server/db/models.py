@@ -422,3 +422,38 @@ class Evaluation(Base):
     error: Mapped[str | None] = mapped_column(Text, nullable=True)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     finished_at: Mapped[datetime | None] = mapped_column(nullable=True)
+
+
+class LiveProcess(Base):
+    """A server process on this database, while it runs: who it is, where the others reach it,
+    and its last heartbeat (one older than a few seconds: the process was killed or hangs)."""
+
+    __tablename__ = "live_process"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    """Random, made when the process starts."""
+    host: Mapped[str] = mapped_column(String(255))
+    pid: Mapped[int] = mapped_column(Integer)
+    address: Mapped[str] = mapped_column(String(255))
+    """The URL the other processes open its live views on (``internal_url``)."""
+    started: Mapped[float] = mapped_column()
+    """Seconds on the server's clock when the process started."""
+    heartbeat: Mapped[float] = mapped_column(index=True)
+    """Seconds on the server's clock of its last heartbeat."""
+
+
+class LivePresence(Base):
+    """A live session a server process holds, with the monitor's figures of its last heartbeat."""
+
+    __tablename__ = "live_presence"
+
+    process_id: Mapped[str] = mapped_column(
+        String(32), ForeignKey("live_process.id", ondelete="CASCADE"), primary_key=True
+    )
+    participant_id: Mapped[int] = mapped_column(Integer, primary_key=True, index=True)
+    """The participant (no foreign key: a withdrawal is refused while this row is fresh, and a
+    killed process's rows must not hold a withdrawal up once stale)."""
+    figures: Mapped[dict[str, Any]] = mapped_column()
+    """What the monitor shows of the session (``server.admin.monitor.session_figures``)."""
+    updated: Mapped[float] = mapped_column()
+    """Seconds on the server's clock when the figures were taken."""

@@ -13,6 +13,7 @@ const BADGE_MS = 1500;
 
 const state = {
   welcome: null,
+  via: null, // the server process whose live view this one relays (null: this one)
   frames: new FrameQueue(), // decoded, waiting for the next paint
   rafQueued: false,
   header: null,
@@ -63,8 +64,12 @@ function connect() {
 
 function control(message) {
   switch (message.type) {
+    case "relayed":
+      // The session runs on another server process, whose live view this one forwards.
+      state.via = message.process ? message.process.name : null;
+      return;
     case "watching":
-      status("Watching the participant's screen.");
+      status(state.via ? `Watching the participant's screen on ${state.via}.` : "Watching the participant's screen.");
       return;
     case "idle":
       state.frames.restart();

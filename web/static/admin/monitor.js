@@ -44,7 +44,9 @@ function row(p) {
   const pageDetail = p.page ? `page ${p.page.index + 1} of ${p.page.pages}` : null;
   const run = p.phase === "familiarization" ? "familiarization" : p.run ? `${p.run} / ${p.runs}` : "–";
   const episode = p.episode === null ? "between" : `${p.episode} / ${p.episodes}`;
-  const participant = cell("", p.study);
+  // Which server process holds the session (several share one database behind a proxy).
+  const where = p.process ? `${p.study ?? ""} · ${p.process.name}` : p.study;
+  const participant = cell("", where);
   participant.prepend(link(p.links.participant, p.code));
   const links = document.createElement("td");
   links.append(link(p.links.live, "live view"));
