@@ -9,6 +9,7 @@ log names the process (``upstream=``) that served each request and each WebSocke
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import functools
 import os
 import re
@@ -152,6 +153,9 @@ class Proxy:
     access_log: Path
     db: Database
     tls: ssl.SSLContext
+    servers: list[subprocess.Popen]
+    """The two ``coachable serve`` processes, in the order of ``upstreams``."""
+    folder: Path
 
     @property
     def url(self) -> str:
@@ -178,20 +182,15 @@ class Proxy:
         return lines()
 
 
-@pytest.fixture(scope="module")
-def proxy(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Proxy]:
+@contextlib.contextmanager
+def running_proxy(
+    folder: Path, study: StudySpec, settings: dict[str, str] | None = None
+) -> Iterator[Proxy]:
+    """nginx with the shipped file before two ``coachable serve`` processes on one database
+    that holds ``study``; ``settings``: more environment variables for both processes."""
     nginx = nginx_binary()
-    folder = tmp_path_factory.mktemp("proxy")
     url = database_url(folder / "shared.db")
     db = Database(url)
-    # No evaluation after the run: its process would only take the machine's cores.
-    study = StudySpec(
-        slug=SLUG,
-        name=SLUG,
-        condition_order="fixed",
-        conditions=[fast_condition(episodes_per_run=1, runs=1)],
-        evaluation=EvaluationSpec(episodes=0),
-    )
     db.call(create_study, study)
 
     ports, https_port, http_port = [free_port(), free_port()], free_port(), free_port()
@@ -203,6 +202,7 @@ def proxy(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Proxy]:
         "COACHABLE_BEHIND_TLS": "true",
         "COACHABLE_PUBLIC_URL": f"https://127.0.0.1:{https_port}",
         "COACHABLE_GRACE_PERIOD": "30",
+        **(settings or {}),
     }
     processes: list[subprocess.Popen] = []
     try:
@@ -238,10 +238,11 @@ def proxy(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Proxy]:
         )
         tls = ssl.create_default_context(cafile=str(cert))
         upstreams = [f"127.0.0.1:{port}" for port in ports]
-        yield Proxy(https_port, http_port, upstreams, access_log, db, tls)
+        yield Proxy(https_port, http_port, upstreams, access_log, db, tls, processes[:2], folder)
     finally:
         for process in processes:
-            process.terminate()
+            if process.poll() is None:
+                process.terminate()
         for process in processes:
             try:
                 process.wait(60)
@@ -249,6 +250,20 @@ def proxy(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Proxy]:
                 process.kill()
                 process.wait(10)
         db.close()
+
+
+@pytest.fixture(scope="module")
+def proxy(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Proxy]:
+    # No evaluation after the run: its process would only take the machine's cores.
+    study = StudySpec(
+        slug=SLUG,
+        name=SLUG,
+        condition_order="fixed",
+        conditions=[fast_condition(episodes_per_run=1, runs=1)],
+        evaluation=EvaluationSpec(episodes=0),
+    )
+    with running_proxy(tmp_path_factory.mktemp("proxy"), study) as running:
+        yield running
 
 
 def test_every_request_and_the_websocket_of_a_participant_reach_one_process(proxy, monkeypatch):
