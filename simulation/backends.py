@@ -8,9 +8,11 @@ episode is reported through a queue to ``on_episode`` (the progress bar).
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
-import queue
+import signal
+import threading
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
@@ -44,14 +46,10 @@ class _Direct:
             self.on_episode(item)
 
 
-def _drain(
-    progress: Any, on_episode: EpisodeCallback | None, empty: tuple[type[BaseException], ...]
-) -> None:
-    while True:
-        try:
-            item = progress.get_nowait()
-        except empty:
-            return
+def _drain(progress: Any, on_episode: EpisodeCallback | None) -> None:
+    """Pass the reports waiting in ``progress`` (this process is its only reader) on."""
+    while not progress.empty():
+        item = progress.get()
         if on_episode is not None:
             on_episode(item)
 
@@ -71,32 +69,78 @@ def run_local(
         return
     # Fresh interpreters rather than forks: torch and Ray do not survive a fork reliably.
     context = multiprocessing.get_context("spawn")
-    with context.Manager() as manager, ProcessPoolExecutor(workers, mp_context=context) as pool:
-        progress = manager.Queue()
-        pending = {pool.submit(function, job, progress) for job in jobs}
-        try:
-            while pending:
-                done, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
-                _drain(progress, on_episode, (queue.Empty,))
-                for future in done:
-                    yield future.result()
-        except BaseException:
-            # Interrupted, or the caller stopped taking results: the jobs still running are
-            # stopped rather than awaited (their runs are computed again on resume).
-            _stop_workers(pool)
-            raise
+    # Each put is written at once (no feeder thread), so every report is there before the
+    # result of its job.
+    progress = context.SimpleQueue()
+    pool = ProcessPoolExecutor(
+        workers, mp_context=context, initializer=_keep_progress, initargs=(progress,)
+    )
+    try:
+        # The workers are started by the first submits; they ignore Ctrl-C, which reaches the
+        # whole process group, and are stopped by this process instead.
+        with _children_ignore_interrupts():
+            pending = {pool.submit(_run_in_worker, function, job) for job in jobs}
+        while pending:
+            done, pending = wait(pending, timeout=POLL, return_when=FIRST_COMPLETED)
+            _drain(progress, on_episode)
+            for future in done:
+                yield future.result()
+    except BaseException:
+        # Interrupted, or the caller stopped taking results: the jobs still running are
+        # stopped rather than awaited (their runs are computed again on resume).
+        _stop_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+        progress.close()
+
+
+_progress: Any = None
+"""The progress queue of a pool's worker process (set by :func:`_keep_progress`)."""
+
+
+def _keep_progress(progress: Any) -> None:
+    global _progress
+    _progress = progress
+
+
+def _run_in_worker(function: JobFunction, job: Job) -> RunResult:
+    return function(job, _progress)
+
+
+@contextlib.contextmanager
+def _children_ignore_interrupts() -> Iterator[None]:
+    """Processes started inside ignore SIGINT from their first instruction on.
+
+    A spawned interpreter inherits an ignored signal through exec (and Python leaves an ignored
+    SIGINT ignored), so a Ctrl-C while a worker imports torch prints no traceback from it. This
+    process holds SIGINT blocked meanwhile: a Ctrl-C that arrives then is delivered afterwards
+    (Linux never discards a blocked signal, ignored or not), not lost.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, handler)
+        signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
     """Cancel the queued jobs and terminate the processes running the others."""
-    pool.shutdown(wait=False, cancel_futures=True)
     terminate = getattr(pool, "terminate_workers", None)  # Python 3.14
     if terminate is not None:
         terminate()
         return
-    for process in list((pool._processes or {}).values()):
+    # Taken before the shutdown, which forgets them.
+    processes = list((pool._processes or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
         process.terminate()
-    for process in list((pool._processes or {}).values()):
+    for process in processes:
         process.join(timeout=5)
 
 
@@ -151,7 +195,10 @@ def run_ray(
     try:
         import ray
     except ImportError:
-        raise ValueError("the ray backend needs Ray: pip install 'coachable[ray]'") from None
+        raise ValueError(
+            "the ray backend needs Ray; install the ray extra from the checkout: "
+            ".venv/bin/pip install -e '.[ray]'"
+        ) from None
     started = not ray.is_initialized()
     if started:
         options: dict[str, Any] = {

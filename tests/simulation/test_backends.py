@@ -81,3 +81,15 @@ def test_backend_errors():
         run_jobs([], "slurm")
     with pytest.raises(ValueError, match="--address needs --backend ray"):
         run_jobs([], "local", address="10.0.0.1:6379")
+
+
+def test_without_ray_the_hint_says_how_to_install_it_from_the_checkout(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray fails as if not installed
+    with pytest.raises(ValueError) as raised:
+        list(run_jobs([], "ray"))
+    assert str(raised.value) == (
+        "the ray backend needs Ray; install the ray extra from the checkout: "
+        ".venv/bin/pip install -e '.[ray]'"
+    )

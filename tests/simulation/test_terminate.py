@@ -1,14 +1,18 @@
 """A SIGTERM to ``coachable simulate`` (a job scheduler's, or ``kill``) stops its worker
-processes too, instead of leaving them to finish the jobs they were running."""
+processes too, instead of leaving them to finish the jobs they were running; neither it nor a
+Ctrl-C prints a traceback from them, whether they are still starting or running jobs."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -52,15 +56,16 @@ def busy_workers(pid: int) -> set[int]:
     return workers
 
 
-def test_sigterm_stops_the_simulation_and_its_workers(tmp_path):
-    command = [
+def simulate_command(out: Path) -> list[str]:
+    """Two long SARSA runs on two worker processes."""
+    return [
         sys.executable,
         "-m",
         "coachable",
         "simulate",
         str(ROOT / "experiments" / "mountain_car.toml"),
         "--out",
-        str(tmp_path / "out"),
+        str(out / "out"),
         "--runs",
         "2",
         "--episodes",
@@ -71,8 +76,29 @@ def test_sigterm_stops_the_simulation_and_its_workers(tmp_path):
         "2",
         "--quiet",
     ]
+
+
+def started_workers(pid: int) -> set[int]:
+    """The pool's worker processes, whatever they are doing."""
+    found = set()
+    for child in descendants(pid):
+        try:
+            if b"spawn_main" in Path(f"/proc/{child}/cmdline").read_bytes():
+                found.add(child)
+        except OSError:
+            continue
+    return found
+
+
+def test_sigterm_stops_the_simulation_and_its_workers(tmp_path):
+    command = simulate_command(tmp_path)
     process = subprocess.Popen(
-        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+        command,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # so that a failing test can kill the workers with it
     )
     try:
         deadline = time.monotonic() + 120
@@ -84,13 +110,59 @@ def test_sigterm_stops_the_simulation_and_its_workers(tmp_path):
         os.kill(process.pid, signal.SIGTERM)  # the parent only, as a scheduler may
         _, err = process.communicate(timeout=60)
     finally:
-        if process.poll() is None:
-            process.kill()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
     assert process.returncode == 128 + signal.SIGTERM
-    assert "coachable simulate: terminated" in err
+    assert err == "coachable simulate: terminated\n"
     deadline = time.monotonic() + 10
     while any(running(pid) for pid in below) and time.monotonic() < deadline:
         time.sleep(0.1)
     assert not [pid for pid in below if running(pid)]
     # No half-computed run was stored: a resume computes both runs.
     assert not list((tmp_path / "out").glob("runs/*/*.json"))
+
+
+@pytest.mark.parametrize(
+    ("name", "whom", "when"),
+    [
+        ("SIGINT", "group", "starting"),  # Ctrl-C while the workers import torch
+        ("SIGINT", "group", "running"),
+        ("SIGTERM", "parent", "starting"),
+        ("SIGTERM", "group", "running"),  # a scheduler that signals every process of the job
+    ],
+)
+def test_an_interrupted_simulation_prints_one_line(tmp_path, name, whom, when):
+    sig = getattr(signal, name)
+    process = subprocess.Popen(
+        simulate_command(tmp_path),
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group, as a terminal's foreground job
+    )
+    try:
+        deadline = time.monotonic() + 120
+        ready = started_workers if when == "starting" else busy_workers
+        while len(ready(process.pid)) < (1 if when == "starting" else 2):
+            assert process.poll() is None, process.communicate()
+            assert time.monotonic() < deadline, "the workers never started"
+            time.sleep(0.05)
+        if when == "starting":
+            time.sleep(0.5)  # into the worker's imports
+        below = descendants(process.pid)
+        if whom == "group":
+            os.killpg(process.pid, sig)
+        else:
+            os.kill(process.pid, sig)
+        _, err = process.communicate(timeout=60)
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)
+    how = "interrupted" if sig == signal.SIGINT else "terminated"
+    assert err == f"coachable simulate: {how}\n"
+    assert process.returncode == 128 + sig
+    deadline = time.monotonic() + 10
+    while any(running(pid) for pid in below) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [pid for pid in below if running(pid)]
