@@ -49,7 +49,11 @@ def add_backend_arguments(parser: argparse.ArgumentParser) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``coachable simulate``."""
     add_backend_arguments(parser)
-    parser.add_argument("--no-figures", action="store_true", help="write data only")
+    parser.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write data only (a previous run's figures in --out are deleted)",
+    )
 
 
 def experiment_from_args(args: argparse.Namespace) -> Experiment:
@@ -134,4 +138,7 @@ def run(args: argparse.Namespace) -> int:
         f"\nwrote {args.out}/episodes.csv, evaluation.csv, summary.json"
         + ("" if args.no_figures else " and figures")
     )
+    if outcome.removed_figures:
+        names = ", ".join(p.name for p in outcome.removed_figures)
+        print(f"deleted the previous run's figures, which showed other numbers: {names}")
     return 0

@@ -78,6 +78,8 @@ class Outcome:
     computed: int
     reused: int
     summary: dict[str, Any]
+    removed_figures: list[Path] = dataclasses.field(default_factory=list)
+    """A previous run's figures deleted because this run drew none (``figures=False``)."""
 
 
 def describe(experiment: Experiment) -> dict[str, Any]:
@@ -121,11 +123,13 @@ def run_experiment(
 ) -> Outcome:
     """Run ``experiment`` into ``out``: results, CSVs, summary.json and figures.
 
-    Jobs already stored in ``out`` with the same settings are reused unless ``fresh``.
+    Jobs already stored in ``out`` with the same settings are reused unless ``fresh``. Without
+    ``figures``, a previous run's figures in ``out`` are deleted rather than left beside the new
+    numbers.
     """
     from tqdm import tqdm
 
-    from simulation.plots import make_figures
+    from simulation.plots import make_figures, remove_figures
     from simulation.results import write_results
 
     out = Path(out)
@@ -163,6 +167,15 @@ def run_experiment(
             bar.set_postfix_str(f"{done}/{len(todo)} runs, last {result.algorithm}", refresh=True)
     ordered = [results[(job.label, job.run)] for job in jobs]
     summary = write_results(experiment, ordered, out)
+    removed = []
     if figures:
         make_figures(experiment, ordered, out)
-    return Outcome(ordered, computed=len(todo), reused=len(jobs) - len(todo), summary=summary)
+    else:
+        removed = remove_figures(out)
+    return Outcome(
+        ordered,
+        computed=len(todo),
+        reused=len(jobs) - len(todo),
+        summary=summary,
+        removed_figures=removed,
+    )

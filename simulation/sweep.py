@@ -222,6 +222,9 @@ def sweep_rows(
                 "score": float(scores.mean()),
                 "score_ci95_low": None if math.isnan(half) else float(scores.mean() - half),
                 "score_ci95_high": None if math.isnan(half) else float(scores.mean() + half),
+                # For the figure's band, which stays within the runs' scores (not in sweep.csv).
+                "score_run_min": float(scores.min()),
+                "score_run_max": float(scores.max()),
                 "runs": len(rs),
                 "train_return_mean": float(run_scores(rs, "train").mean()),
                 "eval_return_mean": float(np.mean([row["return"] for row in evaluation]))
