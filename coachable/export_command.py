@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from coachable.failures import install_hint
+from coachable.failures import install_command, install_hint
 from coachable.plurals import counted
 from coachable.serve_command import add_database_option, settings_from, study_database
 
@@ -29,7 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Write ``<table>.csv`` and ``<table>.json`` for every table of the study."""
-    from server.export.minari import MinariUnavailable, export_minari, minari_format
+    from server.export.minari import INSTALL, MinariUnavailable, export_minari, minari_format
     from server.export.tables import tables_for_slug, write_export
 
     if args.out.exists() and not args.out.is_dir():
@@ -39,7 +39,9 @@ def run(args: argparse.Namespace) -> int:
         try:
             minari_format()
         except MinariUnavailable as err:
-            raise ValueError(f"minari: {err}; {install_hint('minari')}") from None
+            # The server's message names a plain pip; here the checkout's virtualenv is meant.
+            message = str(err).replace(INSTALL, install_command("minari"))
+            raise ValueError(f"minari: {message}") from None
     with study_database(settings) as db:
         tables = db.call(tables_for_slug, args.study)
     if tables is None:

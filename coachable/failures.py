@@ -12,9 +12,14 @@ DRIVERS = {"psycopg": "postgres", "psycopg2": "postgres"}
 """Modules a database URL may need, and the extra that installs them."""
 
 
+def install_command(extra: str) -> str:
+    """``.venv/bin/pip install -e '.[ray]'`` for ``extra``."""
+    return INSTALL.format(extra=extra)
+
+
 def install_hint(extra: str) -> str:
-    """``.venv/bin/pip install -e '.[ray]'`` for ``extra``, said the same everywhere."""
-    return f"install the {extra} extra from the checkout: {INSTALL.format(extra=extra)}"
+    """How to install ``extra``, said the same everywhere."""
+    return f"install the {extra} extra from the checkout: {install_command(extra)}"
 
 
 def database_url(args: argparse.Namespace) -> str:

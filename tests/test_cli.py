@@ -238,3 +238,22 @@ def test_counts_are_singular_for_one():
     assert [counted(n, "studies") for n in (0, 1, 2)] == ["0 studies", "1 study", "2 studies"]
     assert counted(1, "participants") == "1 participant"
     assert listing({"steps": 1, "interactions": 0, "runs": 2}) == "1 step, 0 interactions, 2 runs"
+
+
+def test_export_without_minari_says_how_to_install_it_from_the_checkout(
+    tmp_path, capsys, monkeypatch
+):
+    import importlib.util
+
+    db = upgraded(tmp_path / "coachable.db")
+    capsys.readouterr()
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "minari" else real(name, *a)
+    )
+    out = tmp_path / "data"
+    assert main(["export", "s", "--out", str(out), "--minari", "--db", str(db)]) == 2
+    assert capsys.readouterr().err == (
+        "coachable export: error: minari: the Minari export needs minari; "
+        "install it with .venv/bin/pip install -e '.[minari]'\n"
+    )

@@ -3,12 +3,14 @@
 Everything heavy happens here, off the server's event loop: stepping the env, learning,
 planning, rendering and PNG encoding. The host drives the one episode loop,
 ``agents.episode.Episode``, with the times the session passes in; it never reads a clock.
-Requests and answers are the dataclasses of ``server.live.worker_api``.
+Results are plain dicts, lists and bytes, cheap to send through a pipe.
 """
 
 from __future__ import annotations
 
+import inspect
 import io
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -17,19 +19,9 @@ from PIL import Image
 from agents.agent import FusionAgent
 from agents.episode import Episode
 from agents.registry import make_agent
+from envs import env_class, make_env
 from envs.frames import encode_png
 from envs.teachers.base import Interaction
-from server.live.condition import run_env
-from server.live.worker_api import (
-    Advanced,
-    EpisodeSummary,
-    Event,
-    EventResult,
-    Frame,
-    Paint,
-    RunSpec,
-    StepRow,
-)
 
 
 def baseline_png(env: Any) -> bytes:
@@ -47,6 +39,24 @@ PIPELINES = {"palette": encode_png, "baseline": baseline_png}
 """Frame encoders: the env's palette PNG, or the baseline pipeline the benchmark compares."""
 
 
+@dataclass(frozen=True)
+class HostSpec:
+    """What a worker needs to host one run: env, agent (new or from a checkpoint), rules."""
+
+    env: str
+    algorithm: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    episodes: int = 1
+    kinds: tuple[str, ...] = ("feedback", "advice")
+    interaction_limit: int | None = None
+    veto: bool | None = None
+    max_steps: int | None = None
+    """A longer episode limit where the env takes one (the familiarization)."""
+    checkpoint: bytes | None = None
+    pipeline: str = "palette"
+
+
 def observation_list(state: Any) -> list[float]:
     """A state as a flat list of floats, for JSON."""
     return np.asarray(state, dtype=np.float64).ravel().tolist()
@@ -60,15 +70,20 @@ to a round trip plus the display delay before the latest frame sent."""
 class AgentHost:
     """A run in a worker: the env, the agent and the current ``Episode``."""
 
-    def __init__(self, spec: RunSpec) -> None:
+    def __init__(self, spec: HostSpec) -> None:
         self.spec = spec
-        c = spec.condition
-        self.env = run_env(c.env, spec.familiarization)
+        kwargs = {}
+        if (
+            spec.max_steps is not None
+            and "max_steps" in inspect.signature(env_class(spec.env)).parameters
+        ):
+            kwargs["max_steps"] = spec.max_steps
+        self.env = make_env(spec.env, **kwargs)
         if spec.checkpoint is not None:
             self.agent = FusionAgent.load(spec.checkpoint)
         else:
             self.agent = make_agent(
-                c.algorithm, self.env, c.hyperparameters, seed=spec.seed, episodes=spec.episodes
+                spec.algorithm, self.env, spec.overrides, seed=spec.seed, episodes=spec.episodes
             )
         if self.agent.credit is not None:
             self.agent.credit = self.agent.credit.retaining(RETAIN)
@@ -81,111 +96,106 @@ class AgentHost:
             raise RuntimeError("no episode has been started")
         return self.episode
 
-    def _frame(self, render: bool) -> Frame:
+    def _frame(self, render: bool) -> dict[str, Any]:
         episode = self._current()
         if render:
             self._png = self.encode(self.env)
         planned = self.agent.planned
-        return Frame(
-            step=len(episode.steps),
-            planned=planned,
-            overlay=self.env.planned_overlay(planned).to_json(),
-            observation=tuple(observation_list(episode.view.state)),
-            interactions_left=episode.interactions_left,
-            png=self._png,
-        )
+        return {
+            "step": len(episode.steps),
+            "planned": planned,
+            "overlay": self.env.planned_overlay(planned).to_json(),
+            "observation": observation_list(episode.view.state),
+            "interactions_left": episode.interactions_left,
+            "png": self._png,
+        }
 
-    def summary(self) -> EpisodeSummary:
-        """The episode as it stands (its end, once over), late events included."""
+    def _summary(self) -> dict[str, Any]:
         episode = self._current()
-        return EpisodeSummary(
-            outcome=episode.outcome or "running",
-            ret=episode.ret,
-            steps=len(episode.steps),
-            success=episode.success,
-            counts=dict(episode.counts),
-        )
+        return {
+            "outcome": episode.outcome,
+            "ret": episode.ret,
+            "steps": len(episode.steps),
+            "success": episode.success,
+            "counts": dict(episode.counts),
+        }
 
-    def shown(self, paints: list[Paint]) -> None:
+    def shown(self, updates: list[tuple[int, float]]) -> None:
         """Put measured on-screen times of earlier steps into the credit window."""
-        episode = self._current()
-        for paint in paints:
-            episode.show(paint.t, step=paint.step)
+        for step, t in updates:
+            self._current().show(t, step=step)
 
-    def start(self, seed: int, t: float, t_show: float) -> Frame:
+    def start(self, seed: int, t: float, t_show: float) -> dict[str, Any]:
         """A new episode at ``t``, its first frame expected on screen at ``t_show``."""
-        c = self.spec.condition
+        spec = self.spec
         self.episode = Episode(
             self.env,
             self.agent,
-            kinds=tuple(k for k in c.kinds if k != "veto"),
-            interaction_limit=c.interaction_limit,
-            veto=c.veto,
+            kinds=spec.kinds,
+            interaction_limit=spec.interaction_limit,
+            veto=spec.veto,
         )
         self.episode.start(t, seed=seed)
         self.episode.show(t_show)
         return self._frame(render=True)
 
-    def interact(self, paints: list[Paint], event: Event) -> EventResult:
+    def interact(
+        self,
+        shown: list[tuple[int, float]],
+        kind: str,
+        time: float,
+        step: int,
+        value: int | None = None,
+        action: int | None = None,
+    ) -> dict[str, Any]:
         """Apply one event; a changed plan of the current step comes with a new frame."""
+        self.shown(shown)
         episode = self._current()
-        if event.sent_up_to is not None:
-            # Steps executed after the event arrived start no earlier than the press.
-            unsent = range(event.sent_up_to + 1, len(episode.steps) + 1)
-            paints = [*paints, *(Paint(step, event.time) for step in unsent)]
-        self.shown(paints)
         before = self.agent.planned
-        interaction = Interaction(
-            event.kind,  # type: ignore[arg-type]
-            event.time,
-            event.step,
-            value=event.value,
-            action=event.action,
-        )
-        record = episode.interact(interaction, late=event.late)
-        replanned = record.accepted and not episode.done and self.agent.planned != before
-        return EventResult(
-            accepted=record.accepted,
-            refusal=record.refusal,
-            reason=record.reason,
-            credited=tuple((int(s), float(w)) for s, w in record.credited),
-            planned=record.planned,
-            interactions_left=episode.interactions_left,
-            current=len(episode.steps),
-            frame=self._frame(render=False) if replanned else None,
-        )
+        record = episode.interact(Interaction(kind, time, step, value=value, action=action))  # type: ignore[arg-type]
+        result: dict[str, Any] = {
+            "accepted": record.accepted,
+            "reason": record.reason,
+            "credited": [(int(s), float(w)) for s, w in record.credited],
+            "planned": record.planned,
+            "interactions_left": episode.interactions_left,
+            "current": len(episode.steps),
+        }
+        if record.accepted and not episode.done and self.agent.planned != before:
+            result["frame"] = self._frame(render=False)
+        return result
 
-    def advance(self, paints: list[Paint], t: float, t_show: float) -> Advanced:
+    def advance(self, shown: list[tuple[int, float]], t: float, t_show: float) -> dict[str, Any]:
         """Execute the planned action at ``t``; the next frame, or the episode's end."""
-        self.shown(paints)
+        self.shown(shown)
         episode = self._current()
         record = episode.advance(t)
-        step = StepRow(
-            index=record.step,
-            observation=observation_list(record.state),
-            planned=int(record.planned),
-            executed=int(record.executed),
-            reward=float(record.reward),
-            terminated=record.terminated,
-            truncated=record.truncated,
-            t_planned=record.t_planned,
-            t_executed=record.t_executed,
-            weights={k: float(v) for k, v in record.weights.items()},
-        )
+        step = {
+            "index": record.step,
+            "observation": observation_list(record.state),
+            "planned": int(record.planned),
+            "executed": int(record.executed),
+            "reward": float(record.reward),
+            "terminated": record.terminated,
+            "truncated": record.truncated,
+            "t_planned": record.t_planned,
+            "t_executed": record.t_executed,
+            "weights": {k: float(v) for k, v in record.weights.items()},
+        }
         if episode.done:
-            return Advanced(step=step, end=self.summary())
+            return {"step": step, "end": self._summary()}
         episode.show(t_show)
-        return Advanced(step=step, frame=self._frame(render=True))
+        return {"step": step, "frame": self._frame(render=True)}
 
-    def reshow(self, t_show: float) -> Frame:
+    def reshow(self, t_show: float) -> dict[str, Any]:
         """The current step again (a page came back), on screen again from ``t_show``."""
         self._current().show(t_show)
         return self._frame(render=False)
 
-    def abort(self, outcome: str) -> EpisodeSummary:
+    def abort(self, outcome: str) -> dict[str, Any]:
         """End the episode early (reset, finished, interrupted)."""
         self._current().abort(outcome)
-        return self.summary()
+        return self._summary()
 
     def save(self) -> bytes:
         """The agent's complete learning state, loadable without the server."""

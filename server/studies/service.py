@@ -69,15 +69,10 @@ def list_studies(session: Session) -> list[Study]:
     return list(session.scalars(query))
 
 
-def condition_veto(condition: Condition) -> bool:
-    """Whether a participant may veto steps in ``condition``: as its study file says, else as
-    its env does."""
-    return bool(study_info(condition.env).veto if condition.veto is None else condition.veto)
-
-
 def condition_kinds(condition: Condition) -> tuple[str, ...]:
     """The events a participant may send in ``condition``, the veto included where allowed."""
-    return KINDS[condition.interaction] + (("veto",) if condition_veto(condition) else ())
+    veto = study_info(condition.env).veto if condition.veto is None else condition.veto
+    return KINDS[condition.interaction] + (("veto",) if veto else ())
 
 
 def describe_condition(condition: Condition) -> dict[str, Any]:

@@ -8,9 +8,7 @@ import signal
 
 import pytest
 
-from agents.agent import FusionAgent
-from server.live.condition import LiveCondition
-from server.live.worker_api import RunHandle, RunSpec
+from server.live.agent_host import HostSpec
 from server.live.workers import WorkerError, WorkerPool
 
 
@@ -20,23 +18,21 @@ def test_requests_are_served_in_order_and_a_dead_worker_is_replaced():
         await pool.start()
         try:
             worker = await pool.assign("a")
-            run = RunHandle(worker, "a")
-            spec = RunSpec(LiveCondition.of("mountain_car", "advice", "advice"))
+            spec = HostSpec(env="mountain_car", algorithm="advice", kinds=("advice",))
             # Sent back to back without awaiting: the worker applies them in this order.
-            opened = run.open(spec)
-            started = run.start(3, 0.0, 0.0)
-            advanced = run.advance([], 0.068, 0.068)
+            opened = worker.call("open", "a", spec=spec)
+            started = worker.call("start", "a", seed=3, t=0.0, t_show=0.0)
+            advanced = worker.call("advance", "a", shown=[], t=0.068, t_show=0.068)
             await opened
             frame, step = await started, await advanced
-            assert frame.step == 0 and frame.png.startswith(b"\x89PNG")
-            assert step.step.index == 0 and step.frame.step == 1
+            assert frame["step"] == 0 and frame["png"].startswith(b"\x89PNG")
+            assert step["step"]["index"] == 0 and step["frame"]["step"] == 1
             with pytest.raises(WorkerError, match="KeyError"):
-                await RunHandle(worker, "unknown").start(0, 0.0, 0.0)
-            agent = FusionAgent.load(await run.save())  # the worker goes on
-            assert agent.name == "advice" and agent.episodes == 0
+                await worker.call("start", "unknown", seed=0, t=0.0, t_show=0.0)
+            assert (await worker.call("save", "a"))[:1] == b"\x80"  # the worker goes on
             os.kill(worker.pid, signal.SIGKILL)
             with pytest.raises(WorkerError):
-                await run.advance([], 0.136, 0.136)
+                await worker.call("advance", "a", shown=[], t=0.136, t_show=0.136)
             pool.release("a")
             fresh = await pool.assign("b")
             assert fresh.alive and fresh.pid != worker.pid
