@@ -18,6 +18,7 @@ from typing import Any
 import gymnasium as gym
 
 from agents.agent import FusionAgent
+from agents.refusal import Refusal
 from envs.teachers.base import Interaction, StepView, Teacher
 
 
@@ -46,6 +47,9 @@ class InteractionRecord:
     interaction: Interaction
     accepted: bool
     reason: str | None = None
+    refusal: Refusal | None = None
+    late: bool = False
+    """Taken after the episode ended: pressed while its last step was on screen."""
     credited: list[tuple[int, float]] = field(default_factory=list)
     planned: int | None = None
     """The planned action after the interaction (advice and vetoes replan)."""
@@ -122,16 +126,24 @@ class Episode:
             self._t_shown = t
         self.agent.shown(t)
 
-    def interact(self, interaction: Interaction) -> InteractionRecord:
-        """Apply one teacher event, or refuse it with a reason; nothing changes when refused."""
-        reason = self._refusal(interaction)
-        if reason is not None:
+    def interact(self, interaction: Interaction, late: bool = False) -> InteractionRecord:
+        """Apply one teacher event, or refuse it with a reason; nothing changes when refused.
+
+        ``late``: the driver vouches that the event was pressed while the episode's last step
+        was on screen, though it arrives after the end; feedback is then credited and advice
+        learned for the steps that were shown (a veto of an executed step is refused).
+        """
+        refused = self._refusal(interaction, late)
+        if refused is not None:
+            code, reason = refused
             self.counts["refused"] += 1
-            record = InteractionRecord(interaction, False, reason, planned=self.agent.planned)
+            record = InteractionRecord(
+                interaction, False, reason, code, late, planned=self.agent.planned
+            )
             self.interactions.append(record)
             return record
         credited: list[tuple[int, float]] = []
-        current = interaction.step == len(self.steps)
+        current = interaction.step == len(self.steps) and not self.done
         if interaction.kind == "feedback":
             credited = self.agent.feedback(float(interaction.value), interaction.time).steps
         elif interaction.kind == "advice":
@@ -143,23 +155,32 @@ class Episode:
             self.agent.veto(interaction.time)
             self.agent.shown(interaction.time)
         self.counts[interaction.kind] += 1
-        record = InteractionRecord(interaction, True, None, credited, self.agent.planned)
+        record = InteractionRecord(
+            interaction, True, None, None, late, credited, self.agent.planned
+        )
         self.interactions.append(record)
         return record
 
-    def _refusal(self, ev: Interaction) -> str | None:
-        if self.done:
-            return "the episode is over"
+    def _refusal(self, ev: Interaction, late: bool) -> tuple[Refusal, str] | None:
+        last = len(self.steps) - 1 if self.done else len(self.steps)
+        if self.done and not (late and self.steps):
+            return Refusal.NOT_RUNNING, "the episode is over"
         if ev.kind not in self.kinds:
-            return f"this condition takes {' and '.join(self.kinds) or 'no interaction'}"
+            takes = " and ".join(self.kinds) or "no interaction"
+            return Refusal.WRONG_KIND, f"this condition takes {takes}"
         if self.interactions_left == 0:
-            return f"the interaction limit of {self.interaction_limit} per episode is reached"
-        if ev.step > len(self.steps) or ev.step < 0:
-            return f"step {ev.step} has not happened yet (current step {len(self.steps)})"
+            limit = self.interaction_limit
+            return (
+                Refusal.INTERACTION_LIMIT,
+                f"the interaction limit of {limit} per episode is reached",
+            )
+        if ev.step > last or ev.step < 0:
+            return Refusal.FUTURE_STEP, f"step {ev.step} has not happened yet (current step {last})"
         if ev.kind == "advice" and not 0 <= ev.action < self.agent.n_actions:
-            return f"action {ev.action} is not one of the {self.agent.n_actions} actions"
-        if ev.kind == "veto" and ev.step != len(self.steps):
-            return "only the planned step can be vetoed"
+            n = self.agent.n_actions
+            return Refusal.BAD_ACTION, f"action {ev.action} is not one of the {n} actions"
+        if ev.kind == "veto" and (self.done or ev.step != len(self.steps)):
+            return Refusal.STALE_STEP, "only the planned step can be vetoed"
         return None
 
     def advance(self, t: float) -> StepRecord:

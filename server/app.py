@@ -24,7 +24,7 @@ from server.db.engine import Database
 from server.db.migrate import prepare
 from server.evaluation.worker import EvaluationWorker
 from server.live.clock import ServerClock
-from server.live.connection import live_endpoint
+from server.live.endpoint import live_endpoint
 from server.live.hub import LiveHub
 from server.live.presence import Presence
 from server.live.workers import WorkerPool

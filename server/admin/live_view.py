@@ -23,7 +23,8 @@ from server.admin.accounts import Admin, admin_by_cookie
 from server.admin.deps import COOKIE
 from server.db.models import Interaction
 from server.live.hub import LiveHub
-from server.live.session import LiveSession, Viewer
+from server.live.session import LiveSession
+from server.live.viewers import Viewer
 
 INTERACTION_POLL = 0.5
 """Seconds between two looks for newly committed interactions while a live view is open."""
@@ -134,8 +135,8 @@ class LiveView:
 
     async def interactions(self) -> None:
         """Send what the participant pressed in the current episode since the last look."""
-        ep = None if self.session is None else self.session.episode
-        plan = None if self.session is None else self.session.plan
+        ep = None if self.session is None else self.session.state.episode
+        plan = None if self.session is None else self.session.state.plan
         if ep is None or plan is None:
             self.caught_up = True
             return

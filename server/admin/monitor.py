@@ -19,7 +19,8 @@ from server.db.models import Interaction, Participant, Study
 from server.live.hub import LiveHub
 from server.live.presence import Presence, sessions_elsewhere
 from server.live.scheduler import lateness_summary
-from server.live.session import EpisodeState, LiveSession
+from server.live.session import LiveSession
+from server.live.status import EpisodeState
 from server.participants.service import current_page, participant_pages
 
 RATE_WINDOW = 5.0
@@ -91,7 +92,8 @@ def connection_health(session: LiveSession, loop_time: float) -> dict[str, Any]:
 
 def session_figures(session: LiveSession, now: float, loop_time: float) -> dict[str, Any]:
     """What the monitor shows of one live session, from the session itself."""
-    c, plan, ep = session.condition, session.plan, session.episode
+    state = session.state
+    c, plan, ep = state.condition, state.plan, state.episode
     frames = {"sent": 0, "shown": 0, "dropped": 0}
     row: dict[str, Any] = {
         "participant_id": session.participant.id,
@@ -108,7 +110,7 @@ def session_figures(session: LiveSession, now: float, loop_time: float) -> dict[
         "episode_id": None,
         "step": None,
         "running": False,
-        "seq": session.seq,
+        "seq": state.seq,
         "step_rate": 0.0,
         "lateness_p99_ms": None,
         "frames": frames,

@@ -21,7 +21,7 @@ from server.admin.monitor import app_hub, app_presence, live_rows
 from server.admin.templates import page
 from server.db.models import Participant, Study
 from server.deps import DbDep
-from server.live.connection import CLOSE_POLICY
+from server.live.protocol import CLOSE_POLICY
 
 router = APIRouter(tags=["admin"])
 

@@ -13,7 +13,6 @@ when the participant reset or finished; after a terminal step only the episode's
 
 from __future__ import annotations
 
-import inspect
 import io
 import threading
 from collections import OrderedDict
@@ -25,7 +24,7 @@ from PIL import Image
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from envs import env_class, make_env, study_info
+from envs import study_info
 from envs.frames import frame_with_overlay
 from server.analysis.data import interaction_label
 from server.db.models import (
@@ -38,7 +37,7 @@ from server.db.models import (
     TrainingRun,
 )
 from server.live.agent_host import observation_list
-from server.live.store import FAMILIARIZATION_MAX_STEPS
+from server.live.condition import run_env
 
 TOLERANCE = 1e-6
 """Largest difference between a re-executed and a stored observation that still counts as equal."""
@@ -193,10 +192,7 @@ def load_recording(session: Session, episode_id: int) -> Recording | None:
 
 def replay_env(name: str, familiarization: bool) -> Any:
     """A fresh env as the live session made it (the familiarization lifts the step limit)."""
-    kwargs = {}
-    if familiarization and "max_steps" in inspect.signature(env_class(name)).parameters:
-        kwargs["max_steps"] = FAMILIARIZATION_MAX_STEPS
-    return make_env(name, **kwargs)
+    return run_env(name, familiarization)
 
 
 @dataclass(frozen=True)

@@ -3,14 +3,12 @@
 Everything heavy happens here, off the server's event loop: stepping the env, learning,
 planning, rendering and PNG encoding. The host drives the one episode loop,
 ``agents.episode.Episode``, with the times the session passes in; it never reads a clock.
-Results are plain dicts, lists and bytes, cheap to send through a pipe.
+Requests and answers are the dataclasses of ``server.live.worker_api``.
 """
 
 from __future__ import annotations
 
-import inspect
 import io
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -19,9 +17,19 @@ from PIL import Image
 from agents.agent import FusionAgent
 from agents.episode import Episode
 from agents.registry import make_agent
-from envs import env_class, make_env
 from envs.frames import encode_png
 from envs.teachers.base import Interaction
+from server.live.condition import run_env
+from server.live.worker_api import (
+    Advanced,
+    EpisodeSummary,
+    Event,
+    EventResult,
+    Frame,
+    Paint,
+    RunSpec,
+    StepRow,
+)
 
 
 def baseline_png(env: Any) -> bytes:
@@ -39,24 +47,6 @@ PIPELINES = {"palette": encode_png, "baseline": baseline_png}
 """Frame encoders: the env's palette PNG, or the baseline pipeline the benchmark compares."""
 
 
-@dataclass(frozen=True)
-class HostSpec:
-    """What a worker needs to host one run: env, agent (new or from a checkpoint), rules."""
-
-    env: str
-    algorithm: str
-    overrides: dict[str, Any] = field(default_factory=dict)
-    seed: int = 0
-    episodes: int = 1
-    kinds: tuple[str, ...] = ("feedback", "advice")
-    interaction_limit: int | None = None
-    veto: bool | None = None
-    max_steps: int | None = None
-    """A longer episode limit where the env takes one (the familiarization)."""
-    checkpoint: bytes | None = None
-    pipeline: str = "palette"
-
-
 def observation_list(state: Any) -> list[float]:
     """A state as a flat list of floats, for JSON."""
     return np.asarray(state, dtype=np.float64).ravel().tolist()
@@ -70,20 +60,15 @@ to a round trip plus the display delay before the latest frame sent."""
 class AgentHost:
     """A run in a worker: the env, the agent and the current ``Episode``."""
 
-    def __init__(self, spec: HostSpec) -> None:
+    def __init__(self, spec: RunSpec) -> None:
         self.spec = spec
-        kwargs = {}
-        if (
-            spec.max_steps is not None
-            and "max_steps" in inspect.signature(env_class(spec.env)).parameters
-        ):
-            kwargs["max_steps"] = spec.max_steps
-        self.env = make_env(spec.env, **kwargs)
+        c = spec.condition
+        self.env = run_env(c.env, spec.familiarization)
         if spec.checkpoint is not None:
             self.agent = FusionAgent.load(spec.checkpoint)
         else:
             self.agent = make_agent(
-                spec.algorithm, self.env, spec.overrides, seed=spec.seed, episodes=spec.episodes
+                c.algorithm, self.env, c.hyperparameters, seed=spec.seed, episodes=spec.episodes
             )
         if self.agent.credit is not None:
             self.agent.credit = self.agent.credit.retaining(RETAIN)
@@ -96,106 +81,111 @@ class AgentHost:
             raise RuntimeError("no episode has been started")
         return self.episode
 
-    def _frame(self, render: bool) -> dict[str, Any]:
+    def _frame(self, render: bool) -> Frame:
         episode = self._current()
         if render:
             self._png = self.encode(self.env)
         planned = self.agent.planned
-        return {
-            "step": len(episode.steps),
-            "planned": planned,
-            "overlay": self.env.planned_overlay(planned).to_json(),
-            "observation": observation_list(episode.view.state),
-            "interactions_left": episode.interactions_left,
-            "png": self._png,
-        }
+        return Frame(
+            step=len(episode.steps),
+            planned=planned,
+            overlay=self.env.planned_overlay(planned).to_json(),
+            observation=tuple(observation_list(episode.view.state)),
+            interactions_left=episode.interactions_left,
+            png=self._png,
+        )
 
-    def _summary(self) -> dict[str, Any]:
+    def summary(self) -> EpisodeSummary:
+        """The episode as it stands (its end, once over), late events included."""
         episode = self._current()
-        return {
-            "outcome": episode.outcome,
-            "ret": episode.ret,
-            "steps": len(episode.steps),
-            "success": episode.success,
-            "counts": dict(episode.counts),
-        }
+        return EpisodeSummary(
+            outcome=episode.outcome or "running",
+            ret=episode.ret,
+            steps=len(episode.steps),
+            success=episode.success,
+            counts=dict(episode.counts),
+        )
 
-    def shown(self, updates: list[tuple[int, float]]) -> None:
+    def shown(self, paints: list[Paint]) -> None:
         """Put measured on-screen times of earlier steps into the credit window."""
-        for step, t in updates:
-            self._current().show(t, step=step)
+        episode = self._current()
+        for paint in paints:
+            episode.show(paint.t, step=paint.step)
 
-    def start(self, seed: int, t: float, t_show: float) -> dict[str, Any]:
+    def start(self, seed: int, t: float, t_show: float) -> Frame:
         """A new episode at ``t``, its first frame expected on screen at ``t_show``."""
-        spec = self.spec
+        c = self.spec.condition
         self.episode = Episode(
             self.env,
             self.agent,
-            kinds=spec.kinds,
-            interaction_limit=spec.interaction_limit,
-            veto=spec.veto,
+            kinds=tuple(k for k in c.kinds if k != "veto"),
+            interaction_limit=c.interaction_limit,
+            veto=c.veto,
         )
         self.episode.start(t, seed=seed)
         self.episode.show(t_show)
         return self._frame(render=True)
 
-    def interact(
-        self,
-        shown: list[tuple[int, float]],
-        kind: str,
-        time: float,
-        step: int,
-        value: int | None = None,
-        action: int | None = None,
-    ) -> dict[str, Any]:
+    def interact(self, paints: list[Paint], event: Event) -> EventResult:
         """Apply one event; a changed plan of the current step comes with a new frame."""
-        self.shown(shown)
         episode = self._current()
+        if event.sent_up_to is not None:
+            # Steps executed after the event arrived start no earlier than the press.
+            unsent = range(event.sent_up_to + 1, len(episode.steps) + 1)
+            paints = [*paints, *(Paint(step, event.time) for step in unsent)]
+        self.shown(paints)
         before = self.agent.planned
-        record = episode.interact(Interaction(kind, time, step, value=value, action=action))  # type: ignore[arg-type]
-        result: dict[str, Any] = {
-            "accepted": record.accepted,
-            "reason": record.reason,
-            "credited": [(int(s), float(w)) for s, w in record.credited],
-            "planned": record.planned,
-            "interactions_left": episode.interactions_left,
-            "current": len(episode.steps),
-        }
-        if record.accepted and not episode.done and self.agent.planned != before:
-            result["frame"] = self._frame(render=False)
-        return result
+        interaction = Interaction(
+            event.kind,  # type: ignore[arg-type]
+            event.time,
+            event.step,
+            value=event.value,
+            action=event.action,
+        )
+        record = episode.interact(interaction, late=event.late)
+        replanned = record.accepted and not episode.done and self.agent.planned != before
+        return EventResult(
+            accepted=record.accepted,
+            refusal=record.refusal,
+            reason=record.reason,
+            credited=tuple((int(s), float(w)) for s, w in record.credited),
+            planned=record.planned,
+            interactions_left=episode.interactions_left,
+            current=len(episode.steps),
+            frame=self._frame(render=False) if replanned else None,
+        )
 
-    def advance(self, shown: list[tuple[int, float]], t: float, t_show: float) -> dict[str, Any]:
+    def advance(self, paints: list[Paint], t: float, t_show: float) -> Advanced:
         """Execute the planned action at ``t``; the next frame, or the episode's end."""
-        self.shown(shown)
+        self.shown(paints)
         episode = self._current()
         record = episode.advance(t)
-        step = {
-            "index": record.step,
-            "observation": observation_list(record.state),
-            "planned": int(record.planned),
-            "executed": int(record.executed),
-            "reward": float(record.reward),
-            "terminated": record.terminated,
-            "truncated": record.truncated,
-            "t_planned": record.t_planned,
-            "t_executed": record.t_executed,
-            "weights": {k: float(v) for k, v in record.weights.items()},
-        }
+        step = StepRow(
+            index=record.step,
+            observation=observation_list(record.state),
+            planned=int(record.planned),
+            executed=int(record.executed),
+            reward=float(record.reward),
+            terminated=record.terminated,
+            truncated=record.truncated,
+            t_planned=record.t_planned,
+            t_executed=record.t_executed,
+            weights={k: float(v) for k, v in record.weights.items()},
+        )
         if episode.done:
-            return {"step": step, "end": self._summary()}
+            return Advanced(step=step, end=self.summary())
         episode.show(t_show)
-        return {"step": step, "frame": self._frame(render=True)}
+        return Advanced(step=step, frame=self._frame(render=True))
 
-    def reshow(self, t_show: float) -> dict[str, Any]:
+    def reshow(self, t_show: float) -> Frame:
         """The current step again (a page came back), on screen again from ``t_show``."""
         self._current().show(t_show)
         return self._frame(render=False)
 
-    def abort(self, outcome: str) -> dict[str, Any]:
+    def abort(self, outcome: str) -> EpisodeSummary:
         """End the episode early (reset, finished, interrupted)."""
         self._current().abort(outcome)
-        return self._summary()
+        return self.summary()
 
     def save(self) -> bytes:
         """The agent's complete learning state, loadable without the server."""

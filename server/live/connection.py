@@ -1,14 +1,12 @@
-"""One participant page's WebSocket: the hello, ordered sends, clock-sync pings, dispatch.
-
-The endpoint accepts the socket, waits for the hello, finds the participant and attaches the
-page to their live session (a new one, or the one still in memory after a reload). Then it
-reads messages until the page goes away, stamping each with the server's clock the moment it
-arrives (a pong's arrival time is half of the clock-sync measurement).
+"""One participant page's WebSocket: ordered sends, clock-sync pings, the page's rates.
 
 A page is held to human rates: its events (key presses and clicks) pass a token bucket of
 ``ws_event_rate`` per second with bursts of ``ws_event_burst``, and every message the server
 refuses fills a second bucket, ``ws_abuse_limit`` deep and draining at the same rate; a page
-that overflows it is closed with 1008. Neither bucket is ever reached by a person.
+that overflows it is closed with 1008. Neither bucket is ever reached by a person. Messages a
+page produces by itself are held to what it can produce: a pong answers a ping the server sent,
+and a page reports at most the frames it was sent (``SHOWN_SLACK`` more, for a page that comes
+back); past that each is refused.
 """
 
 from __future__ import annotations
@@ -23,30 +21,26 @@ from typing import TYPE_CHECKING, Any
 from pydantic import BaseModel
 from starlette.websockets import WebSocket, WebSocketDisconnect, WebSocketState
 
+from agents.refusal import Refusal
 from server.live.clock import ClockSync, ServerClock
 from server.live.protocol import (
+    CLOSE_NORMAL,
+    CLOSE_POLICY,
     ErrorMessage,
     EventMessage,
-    Hello,
     Ping,
     Pong,
-    ProtocolError,
-    parse_browser_message,
+    Shown,
 )
-from server.live.store import LiveRefusal, find_live_participant
 
 if TYPE_CHECKING:
-    from server.live.hub import LiveHub
     from server.settings import Settings
 
 log = logging.getLogger(__name__)
 
-CLOSE_NORMAL = 1000
-CLOSE_POLICY = 1008
-CLOSE_TOO_BIG = 1009
-"""WebSocket close code for a page that broke the protocol or may not train now."""
-CLOSE_REPLACED = 4001
-"""Another page of the same participant took over."""
+SHOWN_SLACK = 8
+"""Paint reports a page may send beyond the frames this connection sent it (frames of the
+connection before, reported after a reconnect)."""
 ABUSE = "too many refused messages"
 """The close reason of a page that piled up refusals faster than they drain."""
 FLUSH_WAIT = 5.0
@@ -101,6 +95,8 @@ class Connection:
         """Events refused by the rate limit on this connection."""
         self.refused = 0
         """Messages of the page refused on this connection, the rate-limited ones among them."""
+        self.frames_sent = 0
+        self.shown_reports = 0
         self.close_code = CLOSE_NORMAL
         self.close_reason = ""
         self._lock = asyncio.Lock()
@@ -116,6 +112,7 @@ class Connection:
 
     async def send_bytes(self, data: bytes) -> bool:
         """Send a binary frame message; False if the page is gone."""
+        self.frames_sent += 1
         return await self._send(data)
 
     async def _send(self, data: str | bytes) -> bool:
@@ -151,14 +148,25 @@ class Connection:
             self.shut(CLOSE_POLICY, ABUSE)
 
     def admit(self, message: object, now: float) -> bool:
-        """True if ``message`` may go on to the session: anything but an event over the rate
-        limit, which is refused here (``rate_limited``, counted in ``rate_limited``)."""
+        """True if ``message`` may go on to the session. Refused here: an event over the rate
+        limit (``rate_limited``, counted in ``rate_limited``), a pong that answers no ping, and
+        paint reports beyond the frames the page was sent."""
+        if isinstance(message, Pong) and message.id not in self._pings:
+            text = f"pong {message.id} answers no ping"
+            self.refuse(ErrorMessage(code=Refusal.BAD_MESSAGE, message=text), now)
+            return False
+        if isinstance(message, Shown):
+            self.shown_reports += 1
+            if self.shown_reports > self.frames_sent + SHOWN_SLACK:
+                text = f"more paint reports than the {self.frames_sent} frames sent"
+                self.refuse(ErrorMessage(code=Refusal.BAD_MESSAGE, message=text), now)
+                return False
         if not isinstance(message, EventMessage) or self.events.take(now):
             return True
         limit = f"{self.events.rate:g} a second (bursts of {self.events.burst})"
         self.refuse(
             ErrorMessage(
-                code="rate_limited",
+                code=Refusal.RATE_LIMITED,
                 ref=getattr(message, "id", None),
                 message=f"more events than a person makes, {limit}: this one was not taken",
             ),
@@ -258,94 +266,3 @@ async def settle(tasks: set[asyncio.Task[Any]], timeout: float = FLUSH_WAIT) -> 
 def _drop_result(task: asyncio.Task[object]) -> None:
     if not task.cancelled() and task.exception() is not None:
         log.warning("sending to a page failed: %s", task.exception())
-
-
-class TooBig(Exception):
-    """A message larger than ``ws_max_size``; the socket closes with 1009 and this reason."""
-
-
-def _check_size(message: dict[str, Any], limit: int) -> None:
-    """``TooBig`` if the received ``message`` holds more than ``limit`` bytes.
-
-    The server checks the limit itself, on whole messages, and closes with a closing handshake:
-    the WebSocket layer's own limit (16 times this, ``Settings.websocket_options``) cuts the
-    connection while the message still streams in, and a sender still writing may then never
-    read why.
-    """
-    text, data = message.get("text"), message.get("bytes")
-    if text is not None:
-        size = len(text) if len(text) * 4 <= limit else len(text.encode())
-    else:
-        size = len(data or b"")
-    if size > limit:
-        raise TooBig(f"a message of {size} bytes exceeds the limit of {limit} bytes")
-
-
-async def _first_text(websocket: WebSocket, limit: int) -> str:
-    """The page's first message, which must be JSON text (the hello)."""
-    message = await websocket.receive()
-    if message["type"] == "websocket.disconnect":
-        raise WebSocketDisconnect(message.get("code", CLOSE_NORMAL))
-    _check_size(message, limit)
-    text = message.get("text")
-    if text is None:
-        raise ProtocolError("not_hello", "the first message must be a hello, as JSON text")
-    return text
-
-
-async def live_endpoint(websocket: WebSocket, hub: LiveHub) -> None:
-    """Serve one participant page over its WebSocket until it goes away."""
-    await websocket.accept()
-    settings = hub.settings
-    conn = Connection(websocket, hub.clock, settings)
-    session = None
-    try:
-        try:
-            text = await asyncio.wait_for(
-                _first_text(websocket, settings.ws_max_size), settings.hello_timeout
-            )
-            hello = parse_browser_message(text)
-            if not isinstance(hello, Hello):
-                raise ProtocolError("not_hello", "the first message must be a hello")
-            participant = await hub.db.run(find_live_participant, hello.token)
-        except TimeoutError:
-            await conn.send(ErrorMessage(code="no_hello", message="no hello within the time"))
-            await conn.close(CLOSE_POLICY, "no_hello")
-            return
-        except (ProtocolError, LiveRefusal) as err:
-            await conn.send(ErrorMessage(code=err.code, message=err.message))
-            await conn.close(CLOSE_POLICY, err.code)
-            return
-        session = await hub.attach(participant, conn, hello)
-        conn.start_pings()
-        while conn.open and conn.reading:
-            message = await websocket.receive()
-            received = hub.clock.now()
-            if message["type"] == "websocket.disconnect":
-                break
-            _check_size(message, settings.ws_max_size)
-            text = message.get("text")
-            if text is None:
-                refusal = ErrorMessage(code="bad_message", message="send JSON text, not binary")
-                conn.refuse(refusal, received)
-                continue
-            try:
-                parsed = parse_browser_message(text)
-            except ProtocolError as err:
-                conn.refuse(ErrorMessage(code=err.code, message=err.message), received)
-                continue
-            if conn.admit(parsed, received):
-                session.receive(parsed, received, conn)
-            else:
-                session.rate_limited()
-    except TooBig as err:
-        conn.shut(CLOSE_TOO_BIG, str(err))
-    except (WebSocketDisconnect, RuntimeError):
-        pass
-    finally:
-        if session is not None and conn.open:
-            # The events already taken are committed and acknowledged before the close.
-            await settle(session.events_in_flight)
-        await conn.close()
-        if session is not None:
-            hub.detach(session, conn)

@@ -11,8 +11,9 @@ from server.db.engine import Database
 from server.live.clock import ServerClock
 from server.live.connection import Connection
 from server.live.protocol import Hello
+from server.live.services import LiveServices
 from server.live.session import LiveSession
-from server.live.store import LiveParticipant
+from server.live.status import LiveParticipant
 from server.live.workers import WorkerPool
 from server.live.writer import StepWriter
 from server.settings import Settings
@@ -37,8 +38,7 @@ class LiveHub:
         self.pool = pool
         self.writer = writer
         self.clock = clock
-        self.run_ended = run_ended
-        """Called after a run's end is stored (its evaluation is queued then)."""
+        self.services = LiveServices(settings, db, pool, writer, clock, run_ended, self.forget)
         self.sessions: dict[int, LiveSession] = {}
 
     async def attach(
@@ -53,7 +53,7 @@ class LiveHub:
         ):
             session = None
         if session is None:
-            session = LiveSession(self, participant)
+            session = LiveSession(self.services, participant)
             self.sessions[participant.id] = session
             await session.attach(conn, hello)
             session.start()

@@ -10,11 +10,47 @@ from __future__ import annotations
 
 import json
 import struct
+from enum import StrEnum
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, ValidationError
 
+from agents.refusal import Refusal
+
 PROTOCOL_VERSION = 1
+
+CLOSE_NORMAL = 1000
+CLOSE_POLICY = 1008
+"""WebSocket close code for a page that broke the protocol or may not train now."""
+CLOSE_TOO_BIG = 1009
+CLOSE_REPLACED = 4001
+"""Another page of the same participant took over."""
+
+
+class Fatal(StrEnum):
+    """``error.code`` values after which the page stops training: it shows the message (or
+    reloads), and does not reconnect. Every other code refuses one message (``Refusal``)."""
+
+    REPLACED = "replaced"
+    UNKNOWN_TOKEN = "unknown_token"
+    NOT_TRAINING = "not_training"
+    WORKER_FAILED = "worker_failed"
+    SERVER_ERROR = "server_error"
+    STORAGE_BUSY = "storage_busy"
+    """Without a ``ref``; with one, the event is kept and acknowledged once stored."""
+    STORAGE_FAILED = "storage_failed"
+    """As ``storage_busy``."""
+
+
+class Closing(StrEnum):
+    """``error.code`` values of a socket that never got a valid hello: it closes with 1008."""
+
+    NO_HELLO = "no_hello"
+    NOT_HELLO = "not_hello"
+
+
+ErrorCode = Refusal | Fatal | Closing
+"""Every ``error.code`` the server sends."""
 
 MAX_SAFE_INTEGER = 2**53 - 1
 """The largest integer a page's JavaScript holds exactly (``Number.MAX_SAFE_INTEGER``)."""
@@ -120,7 +156,7 @@ _browser = TypeAdapter(BrowserMessage)
 class ProtocolError(ValueError):
     """A message that breaks the protocol; ``code`` names the problem for the page."""
 
-    def __init__(self, code: str, message: str) -> None:
+    def __init__(self, code: Refusal | Closing, message: str) -> None:
         super().__init__(message)
         self.code = code
         self.message = message
@@ -143,24 +179,24 @@ def parse_browser_message(text: str) -> AnyBrowserMessage:
     except (ValueError, RecursionError):
         # ValueError covers syntax errors and integers longer than Python converts (4300
         # digits); RecursionError, nesting deeper than the parser goes.
-        raise ProtocolError("bad_json", "the message is not valid JSON") from None
+        raise ProtocolError(Refusal.BAD_JSON, "the message is not valid JSON") from None
     if not isinstance(data, dict):
-        raise ProtocolError("bad_message", "a message must be a JSON object with a 'type'")
+        raise ProtocolError(Refusal.BAD_MESSAGE, "a message must be a JSON object with a 'type'")
     kind = data.get("type")
     if not isinstance(kind, str) or kind not in BROWSER_TYPES:
         known = ", ".join(BROWSER_TYPES)
         raise ProtocolError(
-            "unknown_type", f"unknown message type {_quoted(kind)}; expected one of {known}"
+            Refusal.UNKNOWN_TYPE, f"unknown message type {_quoted(kind)}; expected one of {known}"
         )
     if kind == "feedback" and type(data.get("value")) is bool:
-        raise ProtocolError("bad_message", "feedback: value must be the number 1 or -1")
+        raise ProtocolError(Refusal.BAD_MESSAGE, "feedback: value must be the number 1 or -1")
     try:
         return _browser.validate_python(data)
     except ValidationError as err:
         first = err.errors(include_input=False, include_url=False)[0]
         where = ".".join(str(p) for p in first["loc"][1:]) or "message"
         where = where if len(where) <= 40 else _quoted(where)
-        raise ProtocolError("bad_message", f"{kind}: {where}: {first['msg']}") from None
+        raise ProtocolError(Refusal.BAD_MESSAGE, f"{kind}: {where}: {first['msg']}") from None
 
 
 # -- server -> browser ---------------------------------------------------------------------------
@@ -285,7 +321,7 @@ class ErrorMessage(_Message):
     """Something the page sent was refused, or the session cannot go on; nothing was changed."""
 
     type: Literal["error"] = "error"
-    code: str
+    code: ErrorCode
     message: str
     ref: str | None = None
     """The id of the refused event, when there is one."""

@@ -34,6 +34,8 @@ class Screen:
         self.frames: dict[int, FrameRecord] = {}
         self._first: dict[int, FrameRecord] = {}
         self._unpainted: deque[int] = deque()
+        self.starts: dict[int, tuple[float, float]] = {}
+        """Step -> when it started to be on screen, on the server's and the browser's clock."""
         self.sent = 0
         self.shown = 0
         self.dropped = 0
@@ -66,13 +68,25 @@ class Screen:
             self.dropped += 1
             if skipped.first:
                 starts.append((skipped.step, t_server))
+                self.starts[skipped.step] = (t_server, t_browser)
         if self._unpainted and self._unpainted[0] == seq:
             self._unpainted.popleft()
         frame.t_shown, frame.t_browser = t_server, t_browser
         self.shown += 1
         if frame.first:
             starts.append((frame.step, t_server))
+            self.starts[frame.step] = (t_server, t_browser)
         return starts
+
+    def starts_since(self, t_browser: float) -> list[tuple[int, float]]:
+        """(step, browser time) of the steps that started to be on screen from ``t_browser``
+        on, and of the one on screen then, oldest first."""
+        since = []
+        for step, (_, browser) in reversed(self.starts.items()):  # newest first
+            since.append((step, browser))
+            if browser < t_browser:
+                break
+        return since[::-1]
 
     def unseen(self, seq: int | None) -> list[int]:
         """Steps the page could not have had on screen when it showed frame ``seq``.

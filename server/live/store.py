@@ -9,17 +9,14 @@ checkpoint, and the episode it was in is marked ``interrupted`` and played again
 from __future__ import annotations
 
 import secrets
-from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from agents.registry import resolve_config
-from envs import study_info
 from server.db.models import (
     Checkpoint,
-    Condition,
     Episode,
     Interaction,
     Participant,
@@ -28,111 +25,36 @@ from server.db.models import (
     utcnow,
 )
 from server.evaluation.queue import queue_evaluation
+from server.live.condition import LiveCondition, live_condition
+from server.live.protocol import Fatal
+from server.live.status import LiveParticipant, RunPlan
 from server.participants.service import advance, current_page, participant_by_token
-from server.studies.service import condition_kinds, condition_playout_ms
-
-FAMILIARIZATION_MAX_STEPS = 100_000
-"""The familiarization ends at the goal or when the participant has understood, not at the
-env's usual step limit (where the env lets its limit be raised)."""
 
 
 class LiveRefusal(Exception):
     """A page that cannot train now; ``code`` and the message go back to it."""
 
-    def __init__(self, code: str, message: str) -> None:
+    def __init__(self, code: Fatal, message: str) -> None:
         super().__init__(message)
         self.code = code
         self.message = message
-
-
-@dataclass(frozen=True)
-class LiveCondition:
-    """The condition a session trains, as plain values."""
-
-    id: int
-    position: int
-    name: str
-    env: str
-    algorithm: str
-    hyperparameters: dict[str, Any]
-    kinds: tuple[str, ...]
-    veto: bool
-    step_wait: float
-    """Seconds between two executed actions."""
-    interaction_limit: int | None
-    episodes: int
-    runs: int
-    familiarization: bool
-    resettable: bool
-    stoppable: bool
-    countdown: float
-    playout_max_ms: int | None
-    """The most the page's playout buffer delays a frame, ms; None: the buffer is off."""
-
-
-@dataclass(frozen=True)
-class LiveParticipant:
-    """A participant on their training page."""
-
-    id: int
-    code: str
-    page: int
-    condition: LiveCondition
-
-
-@dataclass(frozen=True)
-class RunPlan:
-    """The run a session plays next, from its start or from a checkpoint."""
-
-    run_id: int
-    kind: str
-    """``familiarization`` or ``training``."""
-    number: int
-    seed: int
-    episodes: int
-    episodes_done: int
-    episode_index: int
-    checkpoint: bytes | None
-
-
-def _live_condition(condition: Condition) -> LiveCondition:
-    veto = study_info(condition.env).veto if condition.veto is None else condition.veto
-    return LiveCondition(
-        id=condition.id,
-        position=condition.position,
-        name=condition.name,
-        env=condition.env,
-        algorithm=condition.algorithm,
-        hyperparameters=dict(condition.hyperparameters),
-        kinds=condition_kinds(condition),
-        veto=bool(veto),
-        step_wait=condition.step_wait_ms / 1000.0,
-        interaction_limit=condition.interaction_limit,
-        episodes=condition.episodes_per_run,
-        runs=condition.runs,
-        familiarization=condition.familiarization,
-        resettable=condition.resettable,
-        stoppable=condition.stoppable,
-        countdown=condition.countdown_s,
-        playout_max_ms=condition_playout_ms(condition),
-    )
 
 
 def find_live_participant(session: Session, token: str) -> LiveParticipant:
     """The participant with ``token`` on a training page; LiveRefusal otherwise."""
     participant = participant_by_token(session, token)
     if participant is None:
-        raise LiveRefusal("unknown_token", "no participant has this token")
+        raise LiveRefusal(Fatal.UNKNOWN_TOKEN, "no participant has this token")
     page = current_page(participant)
     if page.kind != "training" or page.condition is None:
         raise LiveRefusal(
-            "not_training", f"the participant is on the {page.kind} page, not in a training"
+            Fatal.NOT_TRAINING, f"the participant is on the {page.kind} page, not in a training"
         )
     study = session.get(Study, participant.study_id)
     position = participant.condition_order[page.condition]
     condition = next(c for c in study.conditions if c.position == position)
     return LiveParticipant(
-        participant.id, participant.code, participant.progress, _live_condition(condition)
+        participant.id, participant.code, participant.progress, live_condition(condition)
     )
 
 

@@ -4,9 +4,10 @@ Python's GIL would serialise stepping, learning and PNG encoding of all sessions
 so they run in a few processes (one per core by default), each hosting many sessions. A session
 stays on its worker for its lifetime (its agent lives there) and is placed on the worker with
 the fewest sessions. The event loop talks to each worker over a socket pair with
-length-prefixed pickles: a request is written at once, without awaiting, so requests reach a
-worker in exactly the order the session issued them (an interaction that arrived before a
-deadline is applied before that step executes); the answer resolves a future.
+length-prefixed pickles of the dataclasses in ``server.live.worker_api``: a request is written
+at once, without awaiting, so requests reach a worker in exactly the order the session issued
+them (an interaction that arrived before a deadline is applied before that step executes); the
+answer resolves a future.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 _HEADER = struct.Struct(">I")
-_OPS = {"start", "interact", "advance", "reshow", "abort", "save"}
+_OPS = {"start", "interact", "advance", "reshow", "abort", "summary", "save"}
 """The ``AgentHost`` methods a request may call (besides ``open`` and ``close``)."""
 
 
@@ -72,15 +73,15 @@ def worker_main(sock: socket.socket) -> None:
     hosts: dict[str, AgentHost] = {}
     _send(sock, (0, True, "ready"))
     while (message := _recv(sock)) is not None:
-        request_id, op, key, kwargs = message
+        request_id, op, key, args = message
         try:
             if op == "open":
-                hosts[key] = AgentHost(kwargs["spec"])
+                hosts[key] = AgentHost(*args)
                 result = None
             elif op == "close":
                 result = hosts.pop(key, None) is not None
             elif op in _OPS:
-                result = getattr(hosts[key], op)(**kwargs)
+                result = getattr(hosts[key], op)(*args)
             else:
                 raise ValueError(f"unknown operation {op!r}")
             reply = (request_id, True, result)
@@ -130,7 +131,7 @@ class Worker:
         """The worker's process id."""
         return None if self.process is None else self.process.pid
 
-    def call(self, op: str, key: str, **kwargs: Any) -> asyncio.Future[Any]:
+    def call(self, op: str, key: str, *args: Any) -> asyncio.Future[Any]:
         """Send a request now; the future resolves with its result (or WorkerError)."""
         future: asyncio.Future[Any] = asyncio.get_running_loop().create_future()
         if not self.alive:
@@ -138,7 +139,7 @@ class Worker:
             return future
         request_id = next(self._ids)
         self._pending[request_id] = future
-        data = pickle.dumps((request_id, op, key, kwargs), protocol=pickle.HIGHEST_PROTOCOL)
+        data = pickle.dumps((request_id, op, key, args), protocol=pickle.HIGHEST_PROTOCOL)
         self._writer.write(_HEADER.pack(len(data)) + data)
         return future
 

@@ -69,10 +69,15 @@ def list_studies(session: Session) -> list[Study]:
     return list(session.scalars(query))
 
 
+def condition_veto(condition: Condition) -> bool:
+    """Whether a participant may veto steps in ``condition``: as its study file says, else as
+    its env does."""
+    return bool(study_info(condition.env).veto if condition.veto is None else condition.veto)
+
+
 def condition_kinds(condition: Condition) -> tuple[str, ...]:
     """The events a participant may send in ``condition``, the veto included where allowed."""
-    veto = study_info(condition.env).veto if condition.veto is None else condition.veto
-    return KINDS[condition.interaction] + (("veto",) if veto else ())
+    return KINDS[condition.interaction] + (("veto",) if condition_veto(condition) else ())
 
 
 def describe_condition(condition: Condition) -> dict[str, Any]:

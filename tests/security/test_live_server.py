@@ -11,7 +11,7 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosed, InvalidStatus
 
-from server.live.connection import CLOSE_POLICY
+from server.live.protocol import CLOSE_POLICY
 from server.live.sim_client import SimulatedPage
 from tests.admin.conftest import PASSWORD, USERNAME, form_csrf
 from tests.security.conftest import STUDY, dashboard_routes, fill_path, raw_request

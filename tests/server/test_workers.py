@@ -8,7 +8,9 @@ import signal
 
 import pytest
 
-from server.live.agent_host import HostSpec
+from agents.agent import FusionAgent
+from server.live.condition import LiveCondition
+from server.live.worker_api import RunHandle, RunSpec
 from server.live.workers import WorkerError, WorkerPool
 
 
@@ -18,21 +20,23 @@ def test_requests_are_served_in_order_and_a_dead_worker_is_replaced():
         await pool.start()
         try:
             worker = await pool.assign("a")
-            spec = HostSpec(env="mountain_car", algorithm="advice", kinds=("advice",))
+            run = RunHandle(worker, "a")
+            spec = RunSpec(LiveCondition.of("mountain_car", "advice", "advice"))
             # Sent back to back without awaiting: the worker applies them in this order.
-            opened = worker.call("open", "a", spec=spec)
-            started = worker.call("start", "a", seed=3, t=0.0, t_show=0.0)
-            advanced = worker.call("advance", "a", shown=[], t=0.068, t_show=0.068)
+            opened = run.open(spec)
+            started = run.start(3, 0.0, 0.0)
+            advanced = run.advance([], 0.068, 0.068)
             await opened
             frame, step = await started, await advanced
-            assert frame["step"] == 0 and frame["png"].startswith(b"\x89PNG")
-            assert step["step"]["index"] == 0 and step["frame"]["step"] == 1
+            assert frame.step == 0 and frame.png.startswith(b"\x89PNG")
+            assert step.step.index == 0 and step.frame.step == 1
             with pytest.raises(WorkerError, match="KeyError"):
-                await worker.call("start", "unknown", seed=0, t=0.0, t_show=0.0)
-            assert (await worker.call("save", "a"))[:1] == b"\x80"  # the worker goes on
+                await RunHandle(worker, "unknown").start(0, 0.0, 0.0)
+            agent = FusionAgent.load(await run.save())  # the worker goes on
+            assert agent.name == "advice" and agent.episodes == 0
             os.kill(worker.pid, signal.SIGKILL)
             with pytest.raises(WorkerError):
-                await worker.call("advance", "a", shown=[], t=0.136, t_show=0.136)
+                await run.advance([], 0.136, 0.136)
             pool.release("a")
             fresh = await pool.assign("b")
             assert fresh.alive and fresh.pid != worker.pid
