@@ -1,20 +1,35 @@
-"""The results' charts, drawn on the server with matplotlib as SVG (the one way everywhere)."""
+"""The results' charts, drawn on the server with matplotlib as SVG (the one way everywhere).
+
+Each condition has its own colour, line style and marker, so that coinciding curves stay
+visible; episodes are integer ticks; the same results give the same SVG, byte for byte.
+"""
 
 from __future__ import annotations
 
 import io
 from typing import Any
 
+import matplotlib
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+LINE_STYLES = ("-", "--", "-.", ":")
+MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*", "<", ">")
 
 DISTINCT_FOR_HISTOGRAM = 5
 """Evaluations with at most this many distinct returns are shown as a histogram (thesis 5.15)."""
 
 
+def condition_style(i: int) -> dict[str, str]:
+    """Line style and marker of the ``i``-th condition (its colour is the axes' next one)."""
+    return {"linestyle": LINE_STYLES[i % len(LINE_STYLES)], "marker": MARKERS[i % len(MARKERS)]}
+
+
 def svg(figure: Figure) -> str:
-    """The figure as an SVG document."""
+    """The figure as an SVG document (fixed ids, no date: the same figure, the same bytes)."""
     buffer = io.StringIO()
-    figure.savefig(buffer, format="svg", bbox_inches="tight")
+    with matplotlib.rc_context({"svg.hashsalt": "coachable"}):
+        figure.savefig(buffer, format="svg", bbox_inches="tight", metadata={"Date": None})
     text = buffer.getvalue()
     return text[text.index("<svg") :]
 
@@ -23,16 +38,17 @@ def learning_curves(results: dict[str, Any]) -> str:
     """Mean episodic return per episode and condition with its confidence band (fig. 5.9a)."""
     figure = Figure(figsize=(6.4, 3.6))
     ax = figure.add_subplot()
-    for c in results["conditions"]:
+    for i, c in enumerate(results["conditions"]):
         curve = c["curve"]
         episodes = list(range(1, len(curve["mean"]) + 1))
         if not episodes:
             continue
-        (line,) = ax.plot(episodes, curve["mean"], marker="o", label=c["name"])
+        (line,) = ax.plot(episodes, curve["mean"], label=c["name"], **condition_style(i))
         low = [m if x is None else x for x, m in zip(curve["low"], curve["mean"], strict=True)]
         high = [m if x is None else x for x, m in zip(curve["high"], curve["mean"], strict=True)]
         ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("episode")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("mean episodic return")
     ax.set_title(f"Learning curves, {results['confidence_level']:.0%} confidence")
     if ax.lines:
@@ -44,10 +60,17 @@ def interactions(results: dict[str, Any]) -> str:
     """Average interactions per episode by kind and condition (fig. 5.9c)."""
     figure = Figure(figsize=(6.4, 3.6))
     ax = figure.add_subplot()
-    for c in results["conditions"]:
-        for label, means in c["interactions_per_episode"].items():
-            ax.plot(range(1, len(means) + 1), means, marker=".", label=f"{c['name']}: {label}")
+    for i, c in enumerate(results["conditions"]):
+        for j, (label, means) in enumerate(c["interactions_per_episode"].items()):
+            ax.plot(
+                range(1, len(means) + 1),
+                means,
+                linestyle=LINE_STYLES[j % len(LINE_STYLES)],  # the kind
+                marker=MARKERS[i % len(MARKERS)],  # the condition
+                label=f"{c['name']}: {label}",
+            )
     ax.set_xlabel("episode")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_ylabel("interactions per episode")
     ax.set_title("Average number of interactions")
     if ax.lines:

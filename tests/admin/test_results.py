@@ -283,3 +283,28 @@ def test_evaluation_progress_on_the_page_and_a_retry_of_the_failed(app, seeded):
     assert retried.headers["location"] == "/admin/studies/results/results"
     after = seeded.get("/api/admin/studies/results/evaluations").json()
     assert (after["pending"], after["failed"], after["failures"]) == (2, 0, [])
+
+
+def test_charts_are_the_same_bytes_with_integer_episodes_and_conditions_told_apart():
+    import re
+
+    from server.analysis.charts import interactions, learning_curves
+
+    same = {"mean": [-200.0, -150.0, -120.0], "low": [-210.0, -160.0, -125.0],
+            "high": [-190.0, -140.0, -115.0]}  # fmt: skip
+    results = {
+        "confidence_level": 0.95,
+        "conditions": [
+            {"name": name, "curve": same, "interactions_per_episode": {"feedback": [3, 2, 1]}}
+            for name in ("Advice AB", "Advice CS")
+        ],
+    }
+    for chart in (learning_curves, interactions):
+        drawn = chart(results)
+        assert drawn == chart(results)
+        ticks = re.findall(r'<g id="xtick_\d+">.*?<!-- (.*?) -->', drawn, flags=re.S)
+        assert ticks == ["1", "2", "3"]
+    curves = learning_curves(results)
+    # The two coinciding curves: one solid with circles, one dashed with squares.
+    assert "stroke-dasharray" in curves
+    assert len(set(re.findall(r'<path id="(m[0-9a-f]+)"', curves))) >= 2  # two marker shapes
