@@ -127,6 +127,7 @@ def run(args: argparse.Namespace) -> int:
 
     from server.app import create_app
     from server.db.migrate import SchemaNotCurrent
+    from server.limits import connection_options, raise_descriptor_limit
     from server.studies.service import describe_study, list_studies
 
     settings = settings_from(args)
@@ -147,6 +148,13 @@ def run(args: argparse.Namespace) -> int:
         if study.is_open:
             described = describe_study(study, settings.base_url)
             print(f"  {study.name}: participant link {described['link']}")
+    descriptors = raise_descriptor_limit()
+    limits = connection_options(settings, descriptors)
+    print(
+        f"  limits: {limits['limit_concurrency']} connections ({descriptors} descriptors), "
+        f"headers {settings.max_header_bytes} B in {settings.header_timeout_s:g} s, "
+        f"bodies {settings.max_body_bytes} B in {settings.body_timeout_s:g} s"
+    )
     uvicorn.run(
         app,
         host=settings.host,
@@ -154,5 +162,6 @@ def run(args: argparse.Namespace) -> int:
         log_level="info",
         log_config=logging_config(),
         **settings.websocket_options,
+        **limits,
     )
     return 0

@@ -23,6 +23,7 @@ from server.admin.routes import router as admin_router
 from server.db.engine import Database
 from server.db.migrate import prepare
 from server.evaluation.worker import EvaluationWorker
+from server.limits import BodyLimit
 from server.live.clock import ServerClock
 from server.live.endpoint import live_endpoint
 from server.live.hub import LiveHub
@@ -116,5 +117,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await live_endpoint(websocket, websocket.app.state.hub)
 
     mount_web(app)
+    # Inside the security middleware, so that a 413 carries its headers too.
+    app.add_middleware(
+        BodyLimit, max_bytes=settings.max_body_bytes, timeout_s=settings.body_timeout_s
+    )
     app.add_middleware(SecurityMiddleware, settings=settings)
     return app

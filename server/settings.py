@@ -98,6 +98,21 @@ class Settings(BaseSettings):
     """Participants all addresses together may create in one study within ``join_window_s``."""
     join_window_s: float = Field(default=60.0, gt=0)
     """Seconds over which joins are counted."""
+    max_body_bytes: int = Field(default=1_048_576, ge=1024)
+    """Largest request body, in bytes, on every route: a larger one is answered 413 before any
+    route reads it (a page's answers are at most 200 000 characters)."""
+    max_header_bytes: int = Field(default=16_384, ge=1024)
+    """Largest request line and headers together, in bytes (h11's limit; larger: 400, closed)."""
+    body_timeout_s: float = Field(default=30.0, gt=0)
+    """Seconds a request body has to arrive in full once its headers have (larger: 408)."""
+    header_timeout_s: float = Field(default=10.0, gt=0)
+    """Seconds a connection has to send a complete request line and headers, from when it
+    opens or its previous response ended; a slower one is closed (slowloris)."""
+    keep_alive_s: float = Field(default=5.0, gt=0)
+    """Seconds an idle keep-alive connection stays open between two requests."""
+    max_connections: int = Field(default=1000, ge=1)
+    """Open connections and WebSockets at most; more are answered 503 at once. Each live
+    session holds one WebSocket, so this is far above what a machine trains at once."""
     internal_url: str | None = None
     """Where the other server processes on the database reach this one (the live view's
     relay), e.g. ``http://10.0.0.5:8001``; default ``http://host:port`` (loopback when the

@@ -339,6 +339,21 @@ def unavailable(visit: Visit, slug: str, code: str) -> HTMLResponse:
     )
 
 
+def request_refused_page(status: int, max_bytes: int, accept_language: str) -> str:
+    """The page a participant sees when the server refuses what their browser sent before any
+    route reads it (server/limits.py): 413 too large, 408 too slow; nothing was stored."""
+    code = "body_too_large" if status == 413 else "body_too_slow"
+    view = View(default_catalog().negotiate(accept_language or None), "", "")
+    response = view.render(
+        "error.html",
+        status=status,
+        title=view.t(f"unavailable.{code}"),
+        message=view.t(f"errors.{code}", max=max_bytes // 1024),
+        code=code,
+    )
+    return bytes(response.body).decode()
+
+
 # -- routes ------------------------------------------------------------------------------------
 
 

@@ -9,11 +9,12 @@ import stat
 from pathlib import Path
 
 import pytest
+from alembic import command
 from fastapi.testclient import TestClient
 from sqlalchemy import select, text, update
 
 from server.app import create_app
-from server.db.migrate import upgrade
+from server.db.migrate import alembic_config, upgrade
 from server.db.models import Participant, QuestionnaireResponse
 from server.participants.service import create_participant
 from server.settings import Settings
@@ -130,9 +131,7 @@ def test_the_database_holds_only_the_hash_of_a_participant_token(tmp_path):
     app = make_app(tmp_path / "hashed.db")
     add_study(app.state.db, "hashed", fast_condition())
     client = TestClient(app)
-    token = client.post("/api/studies/hashed/participants", json={"language": "en"}).json()[
-        "token"
-    ]
+    token = client.post("/api/studies/hashed/participants", json={"language": "en"}).json()["token"]
     stored = stored_tokens(app.state.db)
     assert stored == [hashlib.sha256(token.encode()).hexdigest()]
     assert token.encode() not in (tmp_path / "hashed.db-wal").read_bytes()
@@ -150,14 +149,12 @@ def test_the_migration_hashes_the_tokens_stored_before(tmp_path):
     add_study(app.state.db, "older", fast_condition())
     app.state.db.call(lambda s: create_participant(s, get_study(s, "older"), "en"))
     old_token = "x" * 43  # what 0006 stored: the token itself
-
-    def back_to_0006(session):
-        session.execute(text("UPDATE participant SET token = :t"), {"t": old_token})
-        session.execute(text("UPDATE alembic_version SET version_num = '0006'"))
-
-    app.state.db.call(back_to_0006)
     app.state.db.close()
-    upgrade(f"sqlite:///{path}")
+    url = f"sqlite:///{path}"
+    command.downgrade(alembic_config(url), "0006")
+    with sqlite3.connect(path) as con:
+        con.execute("UPDATE participant SET token = ?", (old_token,))
+    upgrade(url)
     upgraded = create_app(Settings(**database_settings(path), seed_demo=False, workers=1))
     assert stored_tokens(upgraded.state.db) == [hashlib.sha256(old_token.encode()).hexdigest()]
     client = TestClient(upgraded)

@@ -60,10 +60,14 @@ def logged_in(client: httpx.Client) -> str:
 
 def test_a_withdrawal_under_coachable_serve_logs_the_line_and_never_the_code(tmp_path):
     db = tmp_path / "coachable.db"
+    coachable("db", "upgrade", "--db", str(db), cwd=tmp_path).wait(120)
     made = coachable(
-        "admin", "create", NAME, "--db", str(db), cwd=tmp_path, stdin=subprocess.PIPE, text=True
+        *("admin", "create", NAME, "--db", str(db), "--password-stdin"),
+        cwd=tmp_path,
+        stdin=subprocess.PIPE,
+        text=True,
     )
-    made.communicate(f"{PASSWORD}\n{PASSWORD}\n", timeout=120)
+    made.communicate(f"{PASSWORD}\n", timeout=120)
     assert made.returncode == 0
     port = free_port()
     output = tmp_path / "serve.log"

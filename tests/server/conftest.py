@@ -17,6 +17,7 @@ import pytest
 import uvicorn
 
 from server.app import create_app
+from server.limits import connection_options
 from server.settings import Settings
 from server.studies.service import create_study
 from server.studies.spec import ConditionSpec, StudySpec
@@ -67,7 +68,9 @@ def start_server(db_path: Path, **overrides: Any) -> LiveServer:
     defaults = {"seed_demo": False, "workers": 2, "grace_period": 3.0, "port": port}
     settings = Settings(**database_settings(db_path), **{**defaults, **overrides})
     app = create_app(settings)
-    config = uvicorn.Config(app, log_level="warning", **settings.websocket_options)
+    config = uvicorn.Config(
+        app, log_level="warning", **settings.websocket_options, **connection_options(settings)
+    )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
     thread.start()
