@@ -45,7 +45,7 @@ def _format_0_globals() -> dict[tuple[str, str], Any]:
     import torch._utils
 
     from agents import agent, credit, features, models, policy, replay, weights
-    from agents.registry import LEARNERS
+    from agents.registry import LEARNERS, learner_classes
 
     try:
         from numpy import _core as numpy_core  # numpy 2
@@ -71,7 +71,7 @@ def _format_0_globals() -> dict[tuple[str, str], Any]:
         weights.FixedWeights,
         weights.AdviceGate,
         weights.SimultaneousTraces,
-        *(cls for kinds in LEARNERS.values() for cls in kinds.values()),
+        *(cls for channel in LEARNERS for cls in learner_classes(channel).values()),
     ]
     allowed: dict[tuple[str, str], Any] = {(c.__module__, c.__qualname__): c for c in classes}
     for core in ("numpy.core", "numpy._core"):
@@ -159,11 +159,11 @@ def _observation_space(env: str) -> spaces.Space:
 
 def _settings_of(old: FusionAgent, config: dict[str, Any]) -> dict[str, Any]:
     """``config`` with the settings the objects of ``old`` were built with."""
-    from agents.registry import LEARNERS
+    from agents.registry import learner_classes
 
     config = copy.deepcopy(config)
     for name, channel in old.channels.items():
-        kinds = {cls: kind for kind, cls in LEARNERS[name].items()}
+        kinds = {cls: kind for kind, cls in learner_classes(name).items()}
         kind = kinds.get(type(channel.learner))
         if kind is None:
             raise ValueError(f"model {name!r} is a {type(channel.learner).__name__}")

@@ -9,6 +9,7 @@ the channels. ``make_agent("sim_tamer", env)`` joins the two, applies overrides 
 from __future__ import annotations
 
 import copy
+import importlib
 import inspect
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,22 +21,40 @@ from agents.credit import CreditWindow
 from agents.defaults import algorithm_defaults, env_defaults
 from agents.features import features_from_config
 from agents.fusion import FUSIONS
-from agents.learners.advice import Advice, SRLTable
-from agents.learners.deep_advice import DeepAdvice
-from agents.learners.deep_tamer import DeepTamer
-from agents.learners.dqn import DoubleDQN
-from agents.learners.sarsa import SarsaLambda
-from agents.learners.tamer import Tamer
 from agents.policy import EpsilonGreedy
 from agents.weights import weight_rule_from_config
 
-LEARNERS: dict[str, dict[str, type]] = {
-    "q": {"sarsa": SarsaLambda, "dqn": DoubleDQN},
-    "f": {"tamer": Tamer, "deep_tamer": DeepTamer},
-    "a": {"advice": Advice, "deep_advice": DeepAdvice, "srl_table": SRLTable},
-    "a_s": {"srl_table": SRLTable, "advice": Advice},
+LEARNERS: dict[str, dict[str, str]] = {
+    "q": {"sarsa": "agents.learners.sarsa:SarsaLambda", "dqn": "agents.learners.dqn:DoubleDQN"},
+    "f": {
+        "tamer": "agents.learners.tamer:Tamer",
+        "deep_tamer": "agents.learners.deep_tamer:DeepTamer",
+    },
+    "a": {
+        "advice": "agents.learners.advice:Advice",
+        "deep_advice": "agents.learners.deep_advice:DeepAdvice",
+        "srl_table": "agents.learners.advice:SRLTable",
+    },
+    "a_s": {
+        "srl_table": "agents.learners.advice:SRLTable",
+        "advice": "agents.learners.advice:Advice",
+    },
 }
-"""The learner kinds each channel can hold."""
+"""The learner kinds each channel can hold, as ``module:Class``: a learner's module is imported
+when one is built, so reading the registry (a study file's check, the server's event loop)
+never imports torch."""
+
+
+def learner_class(channel: str, kind: str) -> type:
+    """The class of learner ``kind`` in ``channel`` (its module imported now)."""
+    module, name = LEARNERS[channel][kind].split(":")
+    return getattr(importlib.import_module(module), name)
+
+
+def learner_classes(channel: str) -> dict[str, type]:
+    """Every learner class ``channel`` can hold, by kind."""
+    return {kind: learner_class(channel, kind) for kind in LEARNERS[channel]}
+
 
 TRACES = {"kind": "traces", "lambda_sim": 0.9, "a": 0.7, "c": {"f": 50.0, "a": 50.0}}
 """The thesis's trace settings for the Simultaneous algorithms (5.2.3)."""
@@ -256,7 +275,7 @@ def _build_learner(channel: str, cfg: dict[str, Any], features: Any, n_actions: 
     kinds = LEARNERS[channel]
     if kind not in kinds:
         raise ValueError(f"{channel}: unknown learner kind {kind!r}; expected one of {list(kinds)}")
-    cls = kinds[kind]
+    cls = learner_class(channel, kind)
     params = inspect.signature(cls).parameters
     positional = [p for p in params.values() if p.default is inspect.Parameter.empty]
     keywords = {p.name for p in params.values() if p.default is not inspect.Parameter.empty}

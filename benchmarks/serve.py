@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import math
 import os
 import random
@@ -82,6 +83,13 @@ class Result:
     """Events acknowledged to a page but missing from the database."""
     lost_steps: int = 0
     """Frames painted by a page whose step has no row in the database."""
+    cpu_ms: dict[str, float] = field(default_factory=dict)
+    """CPU milliseconds per executed step by part: the event loop (the server process's main
+    thread), its other threads (the database's, the login checks'), the worker processes."""
+    start_s: float = math.nan
+    """Seconds from starting ``coachable serve`` (fresh database) to its first answer."""
+    idle_mb: float = math.nan
+    """Memory of the server and its workers before the first participant joined, MB."""
 
     @property
     def held(self) -> bool:
@@ -103,6 +111,26 @@ def process_tree(pid: int) -> list[int]:
         children = (task / "children").read_text().split()
         pids += [int(c) for c in children]
     return pids
+
+
+def _ticks(stat: Path) -> int:
+    fields = stat.read_text().rsplit(")", 1)[1].split()
+    return int(fields[11]) + int(fields[12])
+
+
+def cpu_parts(server_pid: int) -> dict[str, float]:
+    """CPU seconds of the server's event loop (its main thread), its other threads and its
+    child processes (the workers)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    loop = threads = 0
+    for task in Path(f"/proc/{server_pid}/task").iterdir():
+        with contextlib.suppress(OSError):  # a thread that ended meanwhile
+            if int(task.name) == server_pid:
+                loop += _ticks(task / "stat")
+            else:
+                threads += _ticks(task / "stat")
+    workers = sum(_ticks(Path(f"/proc/{pid}/stat")) for pid in process_tree(server_pid)[1:])
+    return {"event loop": loop / tick, "threads": threads / tick, "workers": workers / tick}
 
 
 def cpu_seconds(pids: list[int]) -> float:
@@ -221,6 +249,8 @@ class Window:
     t0: float
     t1: float
     cpu: float
+    parts: dict[str, float]
+    """CPU seconds by part over the window (``cpu_parts``)."""
     rss_growth: float
     client_cpu: float
     floor: list[float]
@@ -293,6 +323,7 @@ async def drive(
         )
     t0 = time.time()
     cpu0, client0 = cpu_seconds(pids), time.process_time()
+    parts0 = cpu_parts(server_pid)
     samples = []
     if sample_every:
         while time.time() - t0 < seconds:
@@ -306,6 +337,7 @@ async def drive(
         await spy.wait()
     floor = [float(x) * 1000 for x in out.split()]
     cpu1, client1 = cpu_seconds(pids), time.process_time()
+    parts1 = cpu_parts(server_pid)
     rss = rss_mb(pids)
     await asyncio.sleep(1.0)  # acknowledgements of the last presses arrive
     for page in pages:
@@ -327,6 +359,7 @@ async def drive(
         t0,
         t1,
         cpu1 - cpu0,
+        {part: parts1[part] - parts0[part] for part in parts0},
         rss - rss_idle,
         client1 - client0,
         floor,
@@ -389,6 +422,7 @@ def measure(
             "COACHABLE_JOINS_PER_STUDY": "100000",
             "PYTHONPATH": str(ROOT),
         }
+        started = time.time()
         server = subprocess.Popen(
             [sys.executable, "-m", "coachable", "serve", "--db", str(db_path), "--port", str(port)],
             env=env,
@@ -407,7 +441,10 @@ def measure(
                     pass
                 if time.time() > deadline or server.poll() is not None:
                     raise RuntimeError("the server did not start")
-                time.sleep(0.2)
+                time.sleep(0.05)
+            start_s = time.time() - started
+            time.sleep(1.0)  # the workers finish starting
+            idle_mb = rss_mb(process_tree(server.pid))
             tokens = asyncio.run(join(base, n))
             window = asyncio.run(
                 drive(port, tokens, warmup, seconds, server.pid, sample_every, profile)
@@ -438,6 +475,9 @@ def measure(
         cpu_per_session=100 * window.cpu / (t1 - t0) / n,
         mb_per_session=window.rss_growth / n,
         client_cpu=100 * window.client_cpu / (t1 - t0),
+        cpu_ms={part: 1000 * v / max(len(rows), 1) for part, v in window.parts.items()},
+        start_s=start_s,
+        idle_mb=idle_mb,
         floor_p99=float(np.percentile(window.floor, 99)),
         late_share=late_percent(late),
         floor_share=late_percent(window.floor),
@@ -460,10 +500,10 @@ def py_spy() -> list[str]:
 
 PROFILE_GROUPS = (
     ("compressing messages", ("PerMessageDeflate.encode",)),
-    ("sending frames", ("LiveSession._send_frame",)),
+    ("sending frames", ("RunLoop.send_frame",)),
     ("sending messages", ("Connection.send (", "Connection._send (")),
     ("clock-sync pings", ("Connection._ping_loop", "Connection.ping (")),
-    ("reading the pages' messages", ("data_received", "LiveSession.receive")),
+    ("reading the pages' messages", ("data_received", "Intake.receive")),
     ("worker calls", ("server/live/workers.py",)),
     ("the database", ("server/db/engine.py",)),
     ("HTTP", ("httptools_impl.py", "h11_impl.py")),
@@ -560,6 +600,12 @@ def main() -> None:
                 f"{r.late_share:8.2f} {r.fps:6.0f} {r.dropped:>7} {r.cpu_per_session:10.2f} "
                 f"{r.mb_per_session:8.2f} {r.client_cpu:12.1f} {r.floor_p99:9.2f} "
                 f"{r.floor_share:11.2f}  {'yes' if r.held else 'no'}",
+                flush=True,
+            )
+            parts = ", ".join(f"{part} {ms:.2f}" for part, ms in r.cpu_ms.items())
+            print(
+                f"    CPU ms per step: {parts}, total {sum(r.cpu_ms.values()):.2f}; "
+                f"start-up {r.start_s:.1f} s, {r.idle_mb:.0f} MB before the first participant",
                 flush=True,
             )
             if stacks is not None and stacks.exists():

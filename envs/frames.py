@@ -74,6 +74,103 @@ def encode_png(env: Any) -> bytes:
     return encode_indexed_png(index, palette)
 
 
+BAND_ROWS = 16
+"""Rows deflated together by ``FrameEncoder``: a band is compressed again only when it changed."""
+_ZLIB_HEADER = b"\x78\x01"
+"""A zlib stream's header: deflate, 32 kB window, fastest level, no dictionary."""
+_FINAL_BLOCK = b"\x03\x00"
+"""An empty final deflate block (fixed Huffman codes), closing the stream."""
+
+
+_ADLER_BASE = 65521
+
+
+def adler32_combine(first: int, second: int, second_length: int) -> int:
+    """The Adler-32 of two byte strings joined, from each one's (zlib's ``adler32_combine``)."""
+    rem = second_length % _ADLER_BASE
+    low = first & 0xFFFF
+    high = (rem * low) % _ADLER_BASE
+    low = (low + (second & 0xFFFF) + _ADLER_BASE - 1) % _ADLER_BASE
+    high = (high + (first >> 16) + (second >> 16) + _ADLER_BASE - rem) % _ADLER_BASE
+    return low | (high << 16)
+
+
+class FrameEncoder:
+    """Palette PNGs of one env's successive frames, compressing only what changed.
+
+    Between two frames of a live episode most of the picture stays (Mountain Car's hill and
+    flag; the grids' walls): only the car, the taxi or the lander moves. The rows are deflated
+    in bands of ``BAND_ROWS``, each band a deflate stream of its own, ended on a byte boundary
+    by a full flush and so independent of the others (run-length matching reaches back one
+    byte, never into another band); a frame's IDAT is the zlib header, the bands' blocks, an
+    empty final block and the Adler-32 of all the rows. A band whose rows equal the previous
+    frame's keeps its compressed bytes. Any PNG decoder reads the result; it is a few per cent
+    larger than one stream over all rows (``benchmarks/frames.py`` measures both).
+    """
+
+    def __init__(self, level: int = 1, band_rows: int = BAND_ROWS) -> None:
+        self.level = level
+        self.band_rows = band_rows
+        self._raw: np.ndarray | None = None
+        self._palette = b""
+        self._bands: list[bytes] = []
+        self._checks: list[tuple[int, int]] = []
+        """Each band's Adler-32 and length, combined into the stream's checksum."""
+        self.deflated = 0
+        """Bands compressed so far (the others were reused)."""
+
+    def __call__(self, env: Any) -> bytes:
+        """The env's current frame as a palette PNG, from ``env.render_indexed()``."""
+        index, palette = env.render_indexed()
+        return self.encode(index, palette)
+
+    def _deflate_band(self, raw: np.ndarray, band: int) -> tuple[bytes, tuple[int, int]]:
+        rows = raw[band * self.band_rows : (band + 1) * self.band_rows].tobytes()
+        compressor = zlib.compressobj(self.level, zlib.DEFLATED, -15, 8, zlib.Z_RLE)
+        self.deflated += 1
+        deflated = compressor.compress(rows) + compressor.flush(zlib.Z_FULL_FLUSH)
+        return deflated, (zlib.adler32(rows), len(rows))
+
+    def encode(self, index: np.ndarray, palette: bytes) -> bytes:
+        """A palette PNG of an index image (H×W uint8) with ``palette``, as
+        ``encode_indexed_png`` makes it but for the bands' boundaries."""
+        if index.ndim != 2 or index.dtype != np.uint8:
+            raise ValueError(f"index image must be 2-D uint8, got {index.dtype} {index.shape}")
+        n_colors = len(palette) // 3
+        if len(palette) % 3 or not 1 <= n_colors <= 256:
+            raise ValueError(f"palette must hold 1 to 256 RGB triples, got {len(palette)} bytes")
+        h, w = index.shape
+        raw = np.zeros((h, w + 1), dtype=np.uint8)
+        raw[:, 1:] = index
+        n_bands = -(-h // self.band_rows)
+        previous = self._raw
+        if previous is None or previous.shape != raw.shape:
+            deflated = [self._deflate_band(raw, b) for b in range(n_bands)]
+            self._bands = [d for d, _ in deflated]
+            self._checks = [c for _, c in deflated]
+        else:
+            changed = np.zeros(n_bands * self.band_rows, dtype=bool)
+            changed[:h] = (previous != raw).any(axis=1)
+            for band in np.flatnonzero(changed.reshape(n_bands, self.band_rows).any(axis=1)):
+                self._bands[band], self._checks[band] = self._deflate_band(raw, int(band))
+        self._raw, self._palette = raw, bytes(palette)
+        check = 1  # the Adler-32 of nothing
+        for band_check, length in self._checks:
+            check = adler32_combine(check, band_check, length)
+        adler = struct.pack(">I", check)
+        idat = b"".join((_ZLIB_HEADER, *self._bands, _FINAL_BLOCK, adler))
+        header = struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0)
+        return b"".join(
+            (
+                PNG_SIGNATURE,
+                _chunk(b"IHDR", header),
+                _chunk(b"PLTE", self._palette),
+                _chunk(b"IDAT", idat),
+                _chunk(b"IEND", b""),
+            )
+        )
+
+
 def _segments(draw: ImageDraw.ImageDraw, overlay: Overlay) -> None:
     """A box of width ``size`` centred at the anchor, one segment per slot, the lit one filled."""
     n = len(overlay.slots)

@@ -97,5 +97,13 @@ class Overlay:
     """The slot of the planned action; None when nothing is planned or the no-op has no slot."""
 
     def to_json(self) -> dict[str, Any]:
-        """A JSON-ready dict for the frame message."""
-        return asdict(self)
+        """A JSON-ready dict for the frame message (built field by field: ``asdict``'s deep
+        copy was a tenth of a live step's cost in the worker)."""
+        return {
+            "kind": self.kind,
+            "x": int(self.x),
+            "y": int(self.y),
+            "size": int(self.size),
+            "slots": list(self.slots),
+            "lit": self.lit,
+        }

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import importlib
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request
@@ -10,9 +12,7 @@ from sqlalchemy.orm import Session
 
 from server.admin.deps import CurrentAdmin
 from server.admin.templates import page
-from server.analysis.charts import CHARTS
 from server.analysis.data import study_by_slug
-from server.analysis.results import results_for_slug
 from server.deps import DbDep, SettingsDep
 from server.evaluation.queue import retry_failed, study_progress
 
@@ -22,10 +22,20 @@ Level = Annotated[float | None, Query(gt=0, lt=1, description="confidence of the
 Alpha = Annotated[float | None, Query(gt=0, lt=1, description="significance level of the tests")]
 
 
+async def analysis() -> tuple[Any, dict[str, Any]]:
+    """``results_for_slug`` and the charts. Their modules (scipy, matplotlib) are imported when
+    a researcher first asks for results, in a thread: the server starts without them, and
+    neither its event loop nor its database thread waits for the import."""
+    results_module = await asyncio.to_thread(importlib.import_module, "server.analysis.results")
+    charts_module = await asyncio.to_thread(importlib.import_module, "server.analysis.charts")
+    return results_module.results_for_slug, charts_module.CHARTS
+
+
 async def results(
     db: DbDep, settings: SettingsDep, slug: str, level: float | None, alpha: float | None
 ) -> dict[str, Any]:
     """The study's results at the requested (or configured) levels; 404 for an unknown study."""
+    results_for_slug, _ = await analysis()
     found = await db.run(
         results_for_slug,
         slug,
@@ -61,7 +71,8 @@ async def results_page(
 ) -> Response:
     """The results page with its charts inline."""
     found = await results(db, settings, slug, level, alpha)
-    charts = {name: draw(found) for name, draw in CHARTS.items()}
+    _, drawings = await analysis()
+    charts = {name: draw(found) for name, draw in drawings.items()}
     return page("results.html", admin=admin, r=found, charts=charts)
 
 
@@ -75,10 +86,11 @@ async def chart(
     level: Level = None,
 ) -> Response:
     """One chart of the results page as an SVG file (for a paper)."""
-    if name not in CHARTS:
-        raise HTTPException(404, f"no chart called {name!r}; known: {', '.join(CHARTS)}")
+    _, drawings = await analysis()
+    if name not in drawings:
+        raise HTTPException(404, f"no chart called {name!r}; known: {', '.join(drawings)}")
     found = await results(db, settings, slug, level, None)
-    return Response(CHARTS[name](found), media_type="image/svg+xml")
+    return Response(drawings[name](found), media_type="image/svg+xml")
 
 
 def progress_for_slug(session: Session, slug: str) -> dict[str, Any] | None:

@@ -9,6 +9,7 @@ Requests and answers are the dataclasses of ``server.live.worker_api``.
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from PIL import Image
 from agents.agent import FusionAgent
 from agents.episode import Episode
 from agents.registry import make_agent
-from envs.frames import encode_png
+from envs.frames import FrameEncoder
 from envs.teachers.base import Interaction
 from server.live.condition import run_env
 from server.live.worker_api import (
@@ -43,8 +44,12 @@ def baseline_png(env: Any) -> bytes:
     return buffer.getvalue()
 
 
-PIPELINES = {"palette": encode_png, "baseline": baseline_png}
-"""Frame encoders: the env's palette PNG, or the baseline pipeline the benchmark compares."""
+PIPELINES: dict[str, Callable[[], Callable[[Any], bytes]]] = {
+    "palette": FrameEncoder,
+    "baseline": lambda: baseline_png,
+}
+"""Frame encoders, one made per run: the env's palette PNG compressing only the bands of the
+picture that changed, or the baseline pipeline the benchmark compares."""
 
 
 def observation_list(state: Any) -> list[float]:
@@ -72,7 +77,7 @@ class AgentHost:
             )
         if self.agent.credit is not None:
             self.agent.credit = self.agent.credit.retaining(RETAIN)
-        self.encode = PIPELINES[spec.pipeline]
+        self.encode = PIPELINES[spec.pipeline]()
         self.episode: Episode | None = None
         self._png = b""
 

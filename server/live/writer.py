@@ -29,11 +29,17 @@ _SHOWN = (
 )
 
 
+_INSERT = insert(Step.__table__)
+"""The step rows' insert, on the table itself: the ORM's bulk insert does per-row work that a
+batch of plain rows does not need."""
+
+
 def _write(session: Session, rows: list[dict[str, Any]], shown: list[dict[str, Any]]) -> None:
+    connection = session.connection()
     if rows:
-        session.execute(insert(Step), rows)
+        connection.execute(_INSERT, rows)
     if shown:
-        session.connection().execute(_SHOWN, shown)
+        connection.execute(_SHOWN, shown)
 
 
 class StepWriter:

@@ -3,14 +3,19 @@
 from __future__ import annotations
 
 import io
+import zlib
 
 import numpy as np
 import pytest
 from PIL import Image
 
+from envs import ENVS, make_env
 from envs.frames import (
+    BAND_ROWS,
     FAINT_COLOR,
     LIT_COLOR,
+    FrameEncoder,
+    adler32_combine,
     draw_overlay,
     encode_indexed_png,
     encode_png,
@@ -122,3 +127,45 @@ def test_frame_with_overlay_draws_the_env_overlay_on_its_render():
     expected = draw_overlay(env.render(), env.planned_overlay(0))
     np.testing.assert_array_equal(frame, expected)
     assert (frame == LIT_COLOR).all(axis=2).any()
+
+
+@pytest.mark.parametrize("name", list(ENVS))
+def test_the_frame_encoder_compresses_only_changed_bands_and_decodes_to_each_frame(name):
+    env, encoder = make_env(name), FrameEncoder()
+    env.reset(seed=4)
+    env.action_space.seed(4)
+    bands = -(-env.render_indexed()[0].shape[0] // BAND_ROWS)
+    frames = 60
+    for k in range(frames):
+        png = encoder(env)
+        index, palette = env.render_indexed()
+        image = decode(png)
+        assert np.array_equal(np.asarray(image), index)
+        assert image.getpalette()[: len(palette)] == list(palette)
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset(seed=k)
+    # Most of a picture stays from one step to the next: most bands are reused.
+    assert bands <= encoder.deflated < bands * frames / 2
+
+
+def test_the_frame_encoder_starts_over_for_a_new_size_and_refuses_what_it_cannot_encode():
+    encoder = FrameEncoder()
+    small = np.arange(20 * 7, dtype=np.uint8).reshape(20, 7) % 3
+    assert np.array_equal(np.asarray(decode(encoder.encode(small, PALETTE))), small)
+    large = np.zeros((37, 9), dtype=np.uint8)
+    large[36, 8] = 2  # the last, partial band
+    assert np.array_equal(np.asarray(decode(encoder.encode(large, PALETTE))), large)
+    large[0, 0] = 1
+    assert np.array_equal(np.asarray(decode(encoder.encode(large, PALETTE))), large)
+    with pytest.raises(ValueError, match="2-D uint8"):
+        encoder.encode(large.astype(np.int16), PALETTE)
+    with pytest.raises(ValueError, match="RGB triples"):
+        encoder.encode(large, PALETTE[:-2])
+
+
+def test_adler32_combine_equals_the_checksum_of_the_joined_bytes():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        a, b = rng.bytes(int(rng.integers(0, 3000))), rng.bytes(int(rng.integers(0, 90_000)))
+        assert adler32_combine(zlib.adler32(a), zlib.adler32(b), len(b)) == zlib.adler32(a + b)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -73,3 +75,16 @@ def test_an_error_message_takes_only_a_known_code():
     else:
         raise AssertionError("an unknown code was taken")
     assert set(ErrorCode.__args__) == {Refusal, Fatal, Closing}
+
+
+def test_the_servers_process_imports_no_learner_statistics_or_charts():
+    # The event loop never trains, tests or draws: torch, scipy and matplotlib load where
+    # they are used (the workers, the results page).
+    code = (
+        "import sys, server.app, server.live.endpoint;"
+        "print(sorted(m for m in ('torch', 'scipy', 'matplotlib') if m in sys.modules))"
+    )
+    loaded = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert loaded.stdout.strip() == "[]"
