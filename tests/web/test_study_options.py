@@ -15,7 +15,7 @@ from sqlalchemy import select
 
 from server.db.models import Episode, Participant, QuestionnaireResponse, Step, TrainingRun
 from server.i18n import t
-from server.participants.service import create_participant
+from server.participants.service import create_participant, give_consent
 from server.studies.service import create_study, get_study
 from server.studies.spec import ConditionSpec, StudySpec
 from tests.web.browsing import TIMEOUT, Flow, new_tab
@@ -315,7 +315,12 @@ def test_a_full_and_a_closed_study_say_so_to_new_visitors(
     for slug, fields in ((full, {"participant_cap": 1}), (closed, {"is_open": False})):
         spec = StudySpec(slug=slug, name=f"Study {slug}", conditions=[lander()], **fields)
         web_server.db.call(create_study, spec)
-    web_server.db.call(lambda s: create_participant(s, get_study(s, full), "en"))
+
+    def take_the_place(session: Any) -> None:  # a participant counts once they have consented
+        participant, _ = create_participant(session, get_study(session, full), "en")
+        give_consent(session, participant, 0)
+
+    web_server.db.call(take_the_place)
 
     page = new_tab(browser, lang)
     flow = Flow(page, lang, prefix=f"options-{lang}-unavailable")
