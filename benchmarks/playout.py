@@ -112,7 +112,13 @@ def join(base: str, slug: str) -> tuple[str, str]:
         r.raise_for_status()
         token, code = r.json()["token"], r.json()["code"]
         headers = {"Authorization": f"Bearer {token}"}
-        for page, answers in ((0, {"consent": True}), (1, {}), (2, {})):
+        demographics = {
+            "gender": "female",
+            "age": "21_29",
+            "education": "bachelor",
+            "rl_familiarity": "heard",
+        }  # the API checks answers as the form does: every required one
+        for page, answers in ((0, {"consent": True}), (1, demographics), (2, {})):
             r = client.post(
                 f"/api/participant/pages/{page}", json={"answers": answers}, headers=headers
             )
@@ -188,7 +194,12 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         db_path = Path(tmp) / "playout.db"
         port = free_port()
-        env = {**os.environ, "COACHABLE_SEED_DEMO": "false", "PYTHONPATH": str(ROOT)}
+        env = {
+            **os.environ,
+            "COACHABLE_SEED_DEMO": "false",
+            "COACHABLE_JOINS_PER_ADDRESS": "100000",  # every page joins from this machine
+            "PYTHONPATH": str(ROOT),
+        }
         cmd = [sys.executable, "-m", "coachable", "serve", "--db", str(db_path)]
         prepare_database(db_path)
         server = subprocess.Popen(
