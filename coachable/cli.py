@@ -61,6 +61,12 @@ COMMANDS: list[Command] = [
         "delete a participant who withdrew, with all their data (coachable withdraw STUDY CODE)",
         "coachable.withdraw_command",
     ),
+    (
+        "pilot",
+        "take a study end to end with simulated participants, or delete them "
+        "(coachable pilot STUDY --participants N [--delete])",
+        "coachable.pilot_command",
+    ),
 ]
 
 

@@ -176,6 +176,7 @@ def watched_participants(
             people[participant.id] = {
                 "study": slug,
                 "study_name": name,
+                "pilot": participant.pilot,
                 "page": {
                     "index": participant.progress,
                     "kind": current_page(participant).kind,

@@ -53,6 +53,7 @@ def participant_list(session: Session, slug: str | None) -> list[dict[str, Any]]
             "created_at": p.created_at.isoformat(timespec="seconds"),
             "finished_at": p.finished_at.isoformat(timespec="seconds") if p.finished_at else None,
             "runs": n or 0,
+            "pilot": p.pilot,
         }
         for p, study, n in session.execute(query)
     ]

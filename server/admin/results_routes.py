@@ -20,6 +20,7 @@ router = APIRouter(tags=["admin"])
 
 Level = Annotated[float | None, Query(gt=0, lt=1, description="confidence of the curves' bands")]
 Alpha = Annotated[float | None, Query(gt=0, lt=1, description="significance level of the tests")]
+Pilots = Annotated[bool, Query(description="include the pilot participants (coachable pilot)")]
 
 
 async def analysis() -> tuple[Any, dict[str, Any]]:
@@ -32,7 +33,12 @@ async def analysis() -> tuple[Any, dict[str, Any]]:
 
 
 async def results(
-    db: DbDep, settings: SettingsDep, slug: str, level: float | None, alpha: float | None
+    db: DbDep,
+    settings: SettingsDep,
+    slug: str,
+    level: float | None,
+    alpha: float | None,
+    pilots: bool = False,
 ) -> dict[str, Any]:
     """The study's results at the requested (or configured) levels; 404 for an unknown study."""
     results_for_slug, _ = await analysis()
@@ -41,6 +47,7 @@ async def results(
         slug,
         level or settings.confidence_level,
         alpha or settings.significance_level,
+        pilots,
     )
     if found is None:
         raise HTTPException(404, f"no study called {slug!r}")
@@ -55,9 +62,10 @@ async def api_results(
     settings: SettingsDep,
     level: Level = None,
     alpha: Alpha = None,
+    pilots: Pilots = False,
 ) -> dict[str, Any]:
     """Curves, interactions, evaluations, Wilcoxon tests and questionnaire summaries."""
-    return await results(db, settings, slug, level, alpha)
+    return await results(db, settings, slug, level, alpha, pilots)
 
 
 @router.get("/admin/studies/{slug}/results", include_in_schema=False)
@@ -68,9 +76,10 @@ async def results_page(
     settings: SettingsDep,
     level: Level = None,
     alpha: Alpha = None,
+    pilots: Pilots = False,
 ) -> Response:
     """The results page with its charts inline."""
-    found = await results(db, settings, slug, level, alpha)
+    found = await results(db, settings, slug, level, alpha, pilots)
     _, drawings = await analysis()
     charts = {name: draw(found) for name, draw in drawings.items()}
     return page("results.html", admin=admin, r=found, charts=charts)
@@ -84,12 +93,13 @@ async def chart(
     db: DbDep,
     settings: SettingsDep,
     level: Level = None,
+    pilots: Pilots = False,
 ) -> Response:
     """One chart of the results page as an SVG file (for a paper)."""
     _, drawings = await analysis()
     if name not in drawings:
         raise HTTPException(404, f"no chart called {name!r}; known: {', '.join(drawings)}")
-    found = await results(db, settings, slug, level, None)
+    found = await results(db, settings, slug, level, None, pilots)
     return Response(drawings[name](found), media_type="image/svg+xml")
 
 

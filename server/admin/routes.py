@@ -22,6 +22,7 @@ from server.admin.deps import CurrentAdmin
 from server.admin.templates import page
 from server.db.models import Participant
 from server.deps import DbDep, SettingsDep
+from server.pilot import routes as pilot_routes
 from server.studies.service import describe_study, list_studies
 
 router = APIRouter()
@@ -32,6 +33,7 @@ router.include_router(design_routes.router)
 router.include_router(monitor_routes.router)
 router.include_router(replay_routes.router)
 router.include_router(withdrawal_routes.router)
+router.include_router(pilot_routes.router)
 
 overview = APIRouter(tags=["admin"])
 

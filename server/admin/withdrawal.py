@@ -44,7 +44,7 @@ def _episodes(participant_id: int) -> Any:
     return select(Episode.id).where(Episode.run_id.in_(_runs(participant_id)))
 
 
-def _tables(participant_id: int) -> list[tuple[str, Any, Any]]:
+def participant_tables(participant_id: int) -> list[tuple[str, Any, Any]]:
     """(name, model, the condition on its rows) of the participant's data, children first."""
     runs, episodes = _runs(participant_id), _episodes(participant_id)
     return [
@@ -78,7 +78,7 @@ def held_data(session: Session, participant_id: int) -> dict[str, int]:
     """How many rows of each kind the participant's data has."""
     return {
         name: session.scalar(select(func.count()).select_from(model).where(where)) or 0
-        for name, model, where in _tables(participant_id)
+        for name, model, where in participant_tables(participant_id)
     }
 
 
@@ -105,7 +105,7 @@ def withdraw(session: Session, participant_id: int, code: str) -> dict[str, Any]
             else "code: type the code the participant gave to confirm"
         )
     deleted = {}
-    for name, model, where in _tables(participant_id):
+    for name, model, where in participant_tables(participant_id):
         deleted[name] = session.execute(delete(model).where(where)).rowcount
     session.execute(delete(Participant).where(Participant.id == participant_id))
     return {"code": participant.code, "study": slug, "deleted": deleted}

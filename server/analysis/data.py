@@ -6,7 +6,7 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import func, select, true
 from sqlalchemy.orm import Session
 
 from envs import study_info
@@ -75,8 +75,9 @@ def study_by_slug(session: Session, slug: str) -> Study | None:
     return session.scalar(select(Study).where(Study.slug == slug))
 
 
-def load_runs(session: Session, study: Study) -> list[RunRecord]:
-    """Every training run of the study's participants (familiarizations left out)."""
+def load_runs(session: Session, study: Study, pilots: bool = False) -> list[RunRecord]:
+    """Every training run of the study's participants (familiarizations left out); the pilot
+    participants' only when ``pilots`` says so."""
     conditions = {
         c.id: c for c in session.scalars(select(Condition).where(Condition.study_id == study.id))
     }
@@ -85,6 +86,7 @@ def load_runs(session: Session, study: Study) -> list[RunRecord]:
         select(TrainingRun, Participant.code)
         .join(Participant, Participant.id == TrainingRun.participant_id)
         .where(Participant.study_id == study.id, TrainingRun.kind == "training")
+        .where(pilots_kept(pilots))
         .order_by(TrainingRun.participant_id, TrainingRun.condition_id, TrainingRun.number)
     )
     records: list[RunRecord] = []
@@ -130,8 +132,24 @@ def load_runs(session: Session, study: Study) -> list[RunRecord]:
     return records
 
 
-def load_answers(session: Session, study: Study) -> list[tuple[str, int | None, dict[str, Any]]]:
-    """Every questionnaire response of the study: (name, condition position, answers)."""
+def pilots_kept(pilots: bool) -> Any:
+    """The condition on ``Participant`` rows: every participant, or the real ones alone."""
+    return true() if pilots else Participant.pilot.is_(False)
+
+
+def pilot_count(session: Session, study: Study) -> int:
+    """How many of the study's participants are pilots (``coachable pilot``)."""
+    query = select(func.count(Participant.id)).where(
+        Participant.study_id == study.id, Participant.pilot
+    )
+    return int(session.scalar(query) or 0)
+
+
+def load_answers(
+    session: Session, study: Study, pilots: bool = False
+) -> list[tuple[str, int | None, dict[str, Any]]]:
+    """Every questionnaire response of the study: (name, condition position, answers); the
+    pilot participants' only when ``pilots`` says so."""
     positions = {
         c.id: c.position
         for c in session.scalars(select(Condition).where(Condition.study_id == study.id))
@@ -139,7 +157,7 @@ def load_answers(session: Session, study: Study) -> list[tuple[str, int | None, 
     query = (
         select(QuestionnaireResponse)
         .join(Participant, Participant.id == QuestionnaireResponse.participant_id)
-        .where(Participant.study_id == study.id)
+        .where(Participant.study_id == study.id, pilots_kept(pilots))
         .order_by(QuestionnaireResponse.id)
     )
     return [

@@ -10,7 +10,13 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
-from server.analysis.data import RunRecord, load_answers, load_runs, study_by_slug
+from server.analysis.data import (
+    RunRecord,
+    load_answers,
+    load_runs,
+    pilot_count,
+    study_by_slug,
+)
 from server.analysis.stats import (
     confidence_band,
     fill_finished_early,
@@ -180,10 +186,13 @@ def questionnaire_summary(
     ]
 
 
-def study_results(session: Session, study: Study, level: float, alpha: float) -> dict[str, Any]:
-    """Everything the results page shows for ``study``."""
+def study_results(
+    session: Session, study: Study, level: float, alpha: float, pilots: bool = False
+) -> dict[str, Any]:
+    """Everything the results page shows for ``study``: of its real participants, or with
+    ``pilots`` of its pilot participants too (which is what a pilot is for: the same page)."""
     conditions = list(study.conditions)
-    records = load_runs(session, study)
+    records = load_runs(session, study, pilots)
     per_condition = [
         condition_results(c, [r for r in records if r.condition == c.position], level)
         for c in conditions
@@ -194,6 +203,7 @@ def study_results(session: Session, study: Study, level: float, alpha: float) ->
         "confidence_level": level,
         "significance_level": alpha,
         "participants": len({r.participant_id for r in records}),
+        "pilots": {"shown": pilots, "count": pilot_count(session, study)},
         "evaluation_settings": {
             "episodes": study.evaluation_episodes,
             "model": study.evaluation_model,
@@ -203,14 +213,14 @@ def study_results(session: Session, study: Study, level: float, alpha: float) ->
         "between_conditions": between_conditions(conditions, records, alpha),
         "first_vs_last": first_vs_last(conditions, records, alpha),
         "questionnaires": questionnaire_summary(
-            load_answers(session, study), {c.position: c.name for c in conditions}
+            load_answers(session, study, pilots), {c.position: c.name for c in conditions}
         ),
     }
 
 
 def results_for_slug(
-    session: Session, slug: str, level: float, alpha: float
+    session: Session, slug: str, level: float, alpha: float, pilots: bool = False
 ) -> dict[str, Any] | None:
     """``study_results`` of the study with link ``slug``; None if there is none."""
     study = study_by_slug(session, slug)
-    return None if study is None else study_results(session, study, level, alpha)
+    return None if study is None else study_results(session, study, level, alpha, pilots)

@@ -112,6 +112,9 @@ class Study(Base):
     """Episodes each run's learned model is evaluated for; 0: none."""
     evaluation_model: Mapped[str] = mapped_column(String(16), default="q")
     """``q`` or ``fused``: which model the evaluation plays."""
+    pilot_speed: Mapped[float] = mapped_column(default=1.0)
+    """How much faster than the study's pace its pilot participants train (the step wait is
+    divided by it for participants marked ``pilot``); 1: at the study's pace."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     conditions: Mapped[list[Condition]] = relationship(
@@ -178,6 +181,9 @@ class Participant(Base):
     frames_sent: Mapped[int] = mapped_column(Integer, default=0)
     frames_shown: Mapped[int] = mapped_column(Integer, default=0)
     frames_dropped: Mapped[int] = mapped_column(Integer, default=0)
+    pilot: Mapped[bool] = mapped_column(Boolean, default=False)
+    """A simulated participant of a pilot (``coachable pilot``): shown as such in the monitor,
+    left out of the results unless asked for, exported with this column, deletable at once."""
 
 
 class QuestionnaireResponse(Base):

@@ -48,6 +48,14 @@ function row(p) {
   const where = p.process ? `${p.study ?? ""} · ${p.process.name}` : p.study;
   const participant = cell("", where);
   participant.prepend(link(p.links.participant, p.code));
+  if (p.pilot) {
+    // A simulated participant of `coachable pilot`: not one of the study's data.
+    const mark = document.createElement("span");
+    mark.className = "pilot";
+    mark.textContent = " pilot";
+    participant.firstChild.after(mark);
+    tr.dataset.pilot = "true";
+  }
   const links = document.createElement("td");
   links.append(link(p.links.live, "live view"));
   if (p.links.replay) links.append(document.createElement("br"), link(p.links.replay, "replay"));

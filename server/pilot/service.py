@@ -1,0 +1,93 @@
+"""Pilot participants in the database: marking them, the form of their page, deleting them."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import delete, func, select
+from sqlalchemy.orm import Session
+
+from server.admin.withdrawal import participant_tables
+from server.db.models import Participant, Study
+from server.forms.schema import Form
+from server.participants.pages import page_form
+from server.participants.service import current_page, participant_by_token
+
+MAX_SPEED = 100.0
+"""The most a pilot may speed a study's pace up."""
+
+
+def pilot_study(session: Session, slug: str) -> Study:
+    """The study ``slug``; LookupError if there is none."""
+    study = session.scalar(select(Study).where(Study.slug == slug))
+    if study is None:
+        raise LookupError(f"no study called {slug!r}")
+    return study
+
+
+def set_pilot_speed(session: Session, slug: str, speed: float) -> None:
+    """How much faster than its pace the study's pilot participants train from now on."""
+    if not 0 < speed <= MAX_SPEED:
+        raise ValueError(f"speed: must lie in (0, {MAX_SPEED:g}], got {speed:g}")
+    pilot_study(session, slug).pilot_speed = float(speed)
+
+
+def mark_pilot(session: Session, token: str) -> str:
+    """Mark the participant whose browser holds ``token`` as a pilot; their code."""
+    participant = participant_by_token(session, token)
+    if participant is None:
+        raise LookupError("no participant has this token")
+    participant.pilot = True
+    return participant.code
+
+
+def pilot_step_wait(step_wait_s: float, participant: Participant, study: Study) -> float:
+    """The seconds between steps ``participant`` trains at: the condition's step wait, divided
+    by the study's ``pilot_speed`` for a pilot participant, as it is for everyone else."""
+    if not participant.pilot or study.pilot_speed <= 0:
+        return step_wait_s
+    return step_wait_s / study.pilot_speed
+
+
+def form_of_page(session: Session, token: str) -> tuple[str, Form | None]:
+    """The kind of the page the participant with ``token`` is on and its form (None: none)."""
+    participant = participant_by_token(session, token)
+    if participant is None:
+        raise LookupError("no participant has this token")
+    study = session.get(Study, participant.study_id)
+    page = current_page(participant)
+    return page.kind, page_form(study, participant, page)
+
+
+def pilot_ids(session: Session, slug: str) -> list[int]:
+    """The ids of the study's pilot participants."""
+    study = pilot_study(session, slug)
+    query = select(Participant.id).where(Participant.study_id == study.id, Participant.pilot)
+    return list(session.scalars(query.order_by(Participant.id)))
+
+
+def pilot_counts(session: Session, slug: str) -> dict[str, int]:
+    """How many of the study's participants are pilots, and how many are not."""
+    study = pilot_study(session, slug)
+    rows = session.execute(
+        select(Participant.pilot, func.count(Participant.id))
+        .where(Participant.study_id == study.id)
+        .group_by(Participant.pilot)
+    ).all()
+    counts = {bool(pilot): int(n) for pilot, n in rows}
+    return {"pilots": counts.get(True, 0), "participants": counts.get(False, 0)}
+
+
+def delete_pilots(session: Session, slug: str) -> dict[str, Any]:
+    """Delete every pilot participant of the study with all their rows, in one transaction;
+    how many participants and rows of each kind went. Real participants are not touched."""
+    ids = pilot_ids(session, slug)
+    deleted: dict[str, int] = {}
+    for participant_id in ids:
+        for name, model, where in participant_tables(participant_id):
+            deleted[name] = (
+                deleted.get(name, 0) + session.execute(delete(model).where(where)).rowcount
+            )
+    if ids:
+        session.execute(delete(Participant).where(Participant.id.in_(ids)))
+    return {"participants": len(ids), "deleted": deleted}
