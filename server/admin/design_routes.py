@@ -21,7 +21,7 @@ from server.admin.design import (
 from server.admin.design_service import (
     clone_study,
     found,
-    participant_count,
+    joined_count,
     replace_study,
     set_open,
 )
@@ -76,7 +76,7 @@ def design_view(session: Session, slug: str, base_url: str) -> tuple[dict[str, A
     """What the design page shows: the study, its TOML file and how many participants joined."""
     study = found(session, slug)
     toml = spec_to_toml(spec_of_study(study))
-    return describe_study(study, base_url), toml, participant_count(session, study)
+    return describe_study(study, base_url), toml, joined_count(session, study)
 
 
 @router.get("/admin/studies/{slug}", include_in_schema=False)

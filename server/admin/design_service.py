@@ -6,7 +6,7 @@ from sqlalchemy.orm import Session
 
 from server.admin.design import spec_of_study
 from server.db.models import Study
-from server.participants.service import participant_count
+from server.participants.service import joined_count
 from server.studies.service import create_study, get_study
 from server.studies.spec import StudySpec
 
@@ -22,7 +22,7 @@ def found(session: Session, slug: str) -> Study:
 def replace_study(session: Session, slug: str, spec: StudySpec) -> Study:
     """Edit a study nobody has joined yet; ValueError once participants have data in it."""
     study = found(session, slug)
-    if participant_count(session, study):
+    if joined_count(session, study):
         raise ValueError(
             "study: participants have joined, so its conditions are fixed; clone it to change them"
         )
