@@ -117,7 +117,9 @@ def _children_ignore_interrupts() -> Iterator[None]:
     process holds SIGINT blocked meanwhile: a Ctrl-C that arrives then is delivered afterwards
     (Linux never discards a blocked signal, ignored or not), not lost.
     """
-    if threading.current_thread() is not threading.main_thread():
+    if threading.current_thread() is not threading.main_thread() or not hasattr(
+        signal, "pthread_sigmask"
+    ):  # signals are set by the main thread only; Windows has no signal masks
         yield
         return
     blocked = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
