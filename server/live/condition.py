@@ -12,7 +12,7 @@ to a worker process as it is.
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from envs import env_class, make_env, study_info
@@ -96,6 +96,19 @@ class LiveCondition:
         }
         values.update(fields)
         return cls(**values)
+
+    def faster(self, speed: float) -> LiveCondition:
+        """The condition at ``speed`` times its pace: a pilot participant's (steps, countdown
+        and the page's playout delay shortened alike)."""
+        if speed == 1:
+            return self
+        playout = None if self.playout_max_ms is None else round(self.playout_max_ms / speed)
+        return replace(
+            self,
+            step_wait=self.step_wait / speed,
+            countdown=self.countdown / speed,
+            playout_max_ms=playout,
+        )
 
     def takes(self, kind: str) -> bool:
         """True when the participant may send events of ``kind`` in this condition."""

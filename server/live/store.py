@@ -52,10 +52,10 @@ def find_live_participant(session: Session, token: str) -> LiveParticipant:
         )
     study = session.get(Study, participant.study_id)
     position = participant.condition_order[page.condition]
-    condition = next(c for c in study.conditions if c.position == position)
-    return LiveParticipant(
-        participant.id, participant.code, participant.progress, live_condition(condition)
-    )
+    condition = live_condition(next(c for c in study.conditions if c.position == position))
+    if participant.pilot:
+        condition = condition.faster(study.pilot_speed)
+    return LiveParticipant(participant.id, participant.code, participant.progress, condition)
 
 
 def _new_run(
