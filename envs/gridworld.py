@@ -134,7 +134,7 @@ class Gridworld(GridEnv):
     study: ClassVar[StudyInfo] = StudyInfo(
         name="gridworld",
         env_id="coachable/Gridworld-v0",
-        title={"en": "Gridworld", "de": "Gitterwelt"},
+        title={"en": "Treasure hunt", "de": "Schatzsuche"},
         actions=GRID_ACTIONS,
         step_wait_ms=500,
         max_steps=200,

@@ -87,7 +87,8 @@ class MountainCar(Painting, MountainCarEnv):
             ActionInfo("left", {"en": "Left", "de": "Links"}, "←", "arrow-left", ("ArrowLeft",)),
             ActionInfo(
                 "none",
-                {"en": "No acceleration", "de": "Nicht beschleunigen"},
+                # Soft hyphens: the word wraps inside a button a third of the panel wide.
+                {"en": "No acceleration", "de": "Nicht be\u00adschleu\u00adnigen"},
                 "•",
                 "dot",
                 ("ArrowDown",),

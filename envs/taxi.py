@@ -139,7 +139,7 @@ class Taxi(GridEnv):
     study: ClassVar[StudyInfo] = StudyInfo(
         name="taxi",
         env_id="coachable/Taxi-v0",
-        title={"en": "Taxi like Gridworld with Holes", "de": "Taxi-Gitterwelt mit Löchern"},
+        title={"en": "Taxi", "de": "Taxi"},
         actions=GRID_ACTIONS,
         step_wait_ms=1200,
         step_wait_variants_ms=(800,),

@@ -97,7 +97,8 @@ def test_reset_restarts_the_step_count(env):
 def test_study_metadata():
     study = MountainCar.study
     assert [a.name for a in study.actions] == ["left", "none", "right"]
-    assert [a.label["de"] for a in study.actions] == ["Links", "Nicht beschleunigen", "Rechts"]
+    labels = [a.label["de"].replace("\u00ad", "") for a in study.actions]  # without soft hyphens
+    assert labels == ["Links", "Nicht beschleunigen", "Rechts"]
     assert [a.glyph for a in study.actions] == ["←", "•", "→"]
     assert [a.keys for a in study.actions] == [("ArrowLeft",), ("ArrowDown",), ("ArrowRight",)]
     assert study.noop_action == NONE

@@ -134,7 +134,7 @@ def test_negotiation_without_the_default_takes_the_first_available() -> None:
 def test_every_env_has_its_instructions_for_both_kinds(catalog: Catalog, env, lang) -> None:
     for key in ENV_KEYS:
         assert catalog.has(lang, f"instructions.{env}.{key}"), f"{lang}: instructions.{env}.{key}"
-    assert placeholders(catalog.t(lang, f"instructions.{env}.training")) == {"episodes"}
+    assert placeholders(catalog.t(lang, f"instructions.{env}.training")) == {"times"}
 
 
 @pytest.mark.parametrize("lang", ["en", "de"])

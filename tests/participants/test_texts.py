@@ -142,7 +142,8 @@ def test_instructions_of_every_env_and_kind_are_complete_in_the_envs_own_words(
         assert texts["part"] == default_catalog().t(lang, "instructions.part", i=index + 1, n=2)
         keys = ["task", *kinds, "familiarization", "reset", "finish"]
         expected = [p for k in keys for p in catalog_paragraphs(lang, f"instructions.{env}.{k}")]
-        expected += catalog_paragraphs(lang, f"instructions.{env}.training", episodes=5)
+        five = default_catalog().t(lang, "instructions.times", n=5)
+        expected += catalog_paragraphs(lang, f"instructions.{env}.training", times=five)
         for paragraph in expected:
             assert paragraph in texts["body"], (env, lang, paragraph[:40])
         # The second, faster condition of the same kind starts by saying so.
@@ -152,7 +153,8 @@ def test_instructions_of_every_env_and_kind_are_complete_in_the_envs_own_words(
         runs = "instructions.runs_one" if shown.runs == 1 else "instructions.runs"
         assert default_catalog().t(lang, runs, runs=shown.runs) in texts["body"]
         for kind in kinds:
-            limit = default_catalog().t(lang, f"instructions.limit.{kind}", limit=12)
+            twelve = default_catalog().t(lang, "instructions.times", n=12)
+            limit = default_catalog().t(lang, f"instructions.limit.{kind}", limit=12, times=twelve)
             assert limit in texts["body"] and "12" in limit
         veto = default_catalog().t(lang, "instructions.veto")
         assert (veto in texts["body"]) == (env == "taxi")
@@ -160,3 +162,40 @@ def test_instructions_of_every_env_and_kind_are_complete_in_the_envs_own_words(
         for other in others:
             for paragraph in catalog_paragraphs(lang, f"instructions.{other}.task"):
                 assert paragraph not in texts["body"]
+
+
+@pytest.mark.parametrize("lang", ["en", "de"])
+@pytest.mark.parametrize("env", list(ENVS))
+def test_one_episode_and_one_interaction_read_once_not_1_times(lang: str, env: str) -> None:
+    one = condition(env, "both", 1000, interaction_limit=1, runs=1, episodes_per_run=1)
+    body = " ".join(instruction_texts(View(lang, "s", "s"), [one], 0)["body"])
+    once = default_catalog().t(lang, "instructions.times_one")
+    assert body.count(once) >= 3  # the run's length and both kinds' limits
+    assert "1 times" not in body and "1 Mal" not in body and "1-mal" not in body
+
+
+@pytest.mark.parametrize("lang", ["en", "de"])
+def test_the_car_instructions_name_the_colour_the_box_under_the_car_is_lit_in(lang: str) -> None:
+    # The lit segment's fill, as the server and the page draw it (envs/frames.py, frames.js).
+    from pathlib import Path
+
+    from envs.frames import LIT_COLOR
+
+    script = (Path(__file__).resolve().parents[2] / "web" / "static" / "frames.js").read_text()
+    red, green, blue = LIT_COLOR
+    assert f"rgb({red}, {green}, {blue})" in script
+    assert red > 200 and 150 < green < 230 and blue < 60  # a yellow, not a green
+    text = default_catalog().t(lang, "instructions.mountain_car.feedback")
+    yellow, green_word = {"en": ("yellow", "green"), "de": ("gelb", "grün")}[lang]
+    assert yellow in text and green_word not in text
+
+
+def test_env_titles_on_the_pages_are_plain_words_not_research_jargon() -> None:
+    from envs import study_info
+
+    titles = {env: study_info(env).title for env in ENVS}
+    assert titles["taxi"] == {"en": "Taxi", "de": "Taxi"}
+    for title in titles.values():
+        assert "Gridworld" not in title["en"] and "Gitterwelt" not in title["de"]
+    assert default_catalog().t("en", "app.study_title") == "A study on teaching a computer"
+    assert "Reinforcement" not in default_catalog().t("de", "app.study_title")

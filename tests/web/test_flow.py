@@ -87,7 +87,9 @@ def train_mountain_car(flow: Flow) -> None:
     page.keyboard.press("ArrowRight")
     page.get_by_test_id("advise-none").click()
     page.get_by_test_id("reset").click()
-    page.get_by_text(t(lang, "training.episode_over")).wait_for(timeout=TIMEOUT)
+    # The reset used up the run's first episode, and the page says so.
+    said = t(lang, "training.reset_counted", i=1, n=2, left=1)
+    page.get_by_text(said).wait_for(timeout=TIMEOUT)
     flow.shot("training-between-episodes")
     flow.hud("hud-episode", t(lang, "training.episode", i=2, n=2))
     flow.episode_running()

@@ -58,6 +58,8 @@ const state = {
   attempt: 0,
   fatal: false,
   countdownTimer: null,
+  left: null, // interactions left in the episode on screen; null: no limit
+  episode: null, // the number of the episode the last frame belonged to
   offsets: [], // arrival on this clock minus the server time a message carries, ms
 };
 
@@ -196,6 +198,7 @@ function runStart(message) {
     message.phase === "familiarization"
       ? t("familiarization.intro")
       : t("training.run", { i: message.run, n: message.runs });
+  $("hud-episode").textContent = "";
   updateEpisodeControls();
 }
 
@@ -208,12 +211,15 @@ function countdown(message) {
   const most = Math.ceil(message.seconds);
   const key = $("message").dataset.after === "run" ? "training.next_run" : "training.next_episode";
   const first = !$("message").dataset.after;
+  const startsIn =
+    state.phase === "familiarization" ? "familiarization.starts_in" : "training.starts_in";
+  clearSent();
   showMessage();
   clearInterval(state.countdownTimer);
   const tick = () => {
     const left = Math.min(most, Math.max(0, Math.ceil((ends - now()) / 1000)));
     if (first) {
-      $("message-text").textContent = t("training.starts_in", { s: left });
+      $("message-text").textContent = t(startsIn, { s: left });
       $("countdown").textContent = "";
     } else {
       $("countdown").textContent = t(key, { s: left });
@@ -227,12 +233,22 @@ function countdown(message) {
 function episodeEnd(message) {
   state.running = false;
   updateButtons();
-  // Success / Failure only for an episode that ran to its end, not for a reset one.
-  const judged = message.success !== null && message.outcome !== "reset";
+  clearSent();
+  // Success / Failure only for an episode that ran to its end, not for one the participant
+  // reset or finished.
+  const judged =
+    message.success !== null && message.outcome !== "reset" && message.outcome !== "finished";
   const outcome = $("outcome");
   outcome.textContent = judged ? t(message.success ? "training.success" : "training.failure") : "";
   outcome.className = `outcome ${judged ? (message.success ? "good" : "bad") : ""}`;
-  $("message-text").textContent = t("training.episode_over");
+  $("message-text").textContent =
+    message.outcome === "reset" && message.counted
+      ? t(message.episode >= message.episodes ? "training.reset_last" : "training.reset_counted", {
+          i: message.episode,
+          n: message.episodes,
+          left: message.episodes - message.episode,
+        })
+      : t("training.episode_over");
   $("countdown").textContent = "";
   $("message").dataset.after = "episode";
   showMessage();
@@ -241,6 +257,12 @@ function episodeEnd(message) {
 function runEnd(message) {
   state.running = false;
   updateButtons();
+  clearSent();
+  // Between runs the panel names the run that is over, not its last episode.
+  $("hud-episode").textContent = "";
+  if (message.phase === "training") {
+    $("hud-run").textContent = t("training.run_done", { i: message.run, n: message.runs });
+  }
   $("outcome").textContent = "";
   $("countdown").textContent = "";
   if (message.phase === "familiarization") {
@@ -313,6 +335,7 @@ async function frame(data) {
   if (!state.running) {
     state.running = true;
     hideMessage();
+    clearSent(); // "no episode is running" and the last episode's notes are over
     updateButtons();
   }
   if (!state.rafQueued) {
@@ -343,6 +366,12 @@ function paint(timestamp) {
 }
 
 function hud(header) {
+  const episode = `${header.phase} ${header.run} ${header.episode}`;
+  if (state.episode !== episode) {
+    // A new episode: what was said about the last one (no interactions left) is over.
+    if (state.episode !== null) clearSent();
+    state.episode = episode;
+  }
   if (header.phase === "training") {
     $("hud-run").textContent = t("training.run", { i: header.run, n: header.runs });
     $("hud-episode").textContent = t("training.episode", { i: header.episode, n: header.episodes });
@@ -361,6 +390,10 @@ function hud(header) {
 function showLeft(left) {
   $("hud-left").textContent =
     left === null ? t("training.unlimited") : t("training.interactions_left", { n: left });
+  if (left !== state.left) {
+    state.left = left;
+    updateButtons();
+  }
 }
 
 // -- the participant's inputs ----------------------------------------------------------------
@@ -400,7 +433,12 @@ function button({ label, text, iconName, className, onClick, testid }) {
     span.textContent = text;
     b.append(span);
   }
-  b.addEventListener("click", onClick);
+  b.addEventListener("click", (event) => {
+    // A mouse click leaves no focus behind: Enter or space afterwards must not press the
+    // button again (a key press is an interaction of its own). Keyboard presses keep it.
+    if (event.detail > 0) b.blur();
+    onClick(event);
+  });
   return b;
 }
 
@@ -422,7 +460,7 @@ function buildControls(welcome) {
         label: t("training.good_label"),
         text: t("training.good"),
         iconName: "thumb-up",
-        className: "interact good",
+        className: "interact teach good",
         testid: "good",
         onClick: (e) => interact("feedback", { value: 1 }, e),
       }),
@@ -430,7 +468,7 @@ function buildControls(welcome) {
         label: t("training.bad_label"),
         text: t("training.bad"),
         iconName: "thumb-down",
-        className: "interact bad",
+        className: "interact teach bad",
         testid: "bad",
         onClick: (e) => interact("feedback", { value: -1 }, e),
       }),
@@ -451,14 +489,18 @@ function buildControls(welcome) {
           label: t("training.advise_label", { action: label, key: keyNames(action.keys) }),
           text: label,
           iconName: action.icon,
-          className: "interact",
+          className: "interact teach",
           testid: `advise-${action.name}`,
           onClick: (e) => interact("advice", { action: action.index }, e),
         }),
       );
     }
+    row.style.setProperty("--columns", String(adviceColumns(welcome.actions.length)));
     controls.append(heading, row);
-    addKey(t("training.keys_advice"));
+    const keys = welcome.actions.map(
+      (action) => `${keyNames(action.keys)}: ${action.label[lang] ?? action.label.en}`,
+    );
+    addKey(t("training.keys_advice", { keys: keys.join("; ") }));
   }
   if (welcome.kinds.includes("veto")) {
     controls.append(
@@ -466,7 +508,7 @@ function buildControls(welcome) {
         label: t("training.veto_label"),
         text: t("training.veto"),
         iconName: "stop",
-        className: "interact veto",
+        className: "interact teach veto",
         testid: "veto",
         onClick: (e) => interact("veto", {}, e),
       }),
@@ -483,18 +525,24 @@ function updateEpisodeControls() {
   box.replaceChildren();
   if (!welcome) return;
   if (welcome.resettable && state.phase !== "familiarization") {
-    box.append(
-      button({
-        label: t("training.reset_label"),
-        text: t("training.reset"),
-        iconName: "reset",
-        className: "interact secondary",
-        testid: "reset",
-        onClick: (e) => {
-          if (state.running) send({ type: "reset", t: eventTime(e) });
-        },
-      }),
-    );
+    const hint = document.createElement("p");
+    hint.className = "hint reset-hint";
+    hint.id = "reset-hint";
+    hint.dataset.testid = "reset-hint";
+    // Said before the press: a reset ends the episode, which counts as one of the run's.
+    hint.textContent = t("training.reset_hint", { n: welcome.episodes });
+    const reset = button({
+      label: t("training.reset_label"),
+      text: t("training.reset"),
+      iconName: "reset",
+      className: "interact secondary",
+      testid: "reset",
+      onClick: (e) => {
+        if (state.running) send({ type: "reset", t: eventTime(e) });
+      },
+    });
+    reset.setAttribute("aria-describedby", "reset-hint");
+    box.append(reset, hint);
   }
   if (state.phase === "familiarization") {
     box.append(
@@ -526,9 +574,16 @@ function updateEpisodeControls() {
 }
 
 function updateButtons() {
+  const spent = state.left === 0;
   for (const b of root.querySelectorAll("button.interact")) {
-    b.disabled = !state.running;
+    // Feedback, advice and vetoes also wait for the next episode once none are left.
+    b.disabled = !state.running || (spent && b.classList.contains("teach"));
   }
+}
+
+/** Columns of the advice buttons: all in one row up to three, else rows of equal length. */
+function adviceColumns(count) {
+  return count <= 3 ? count : Math.ceil(count / Math.ceil(count / 3));
 }
 
 function onKey(event) {
@@ -572,6 +627,12 @@ function banner(text, withReload = false) {
     b.addEventListener("click", () => location.reload());
     el.append(" ", b);
   }
+}
+
+/** Clear the note under the buttons: what it said (sent, refused) is over. */
+function clearSent() {
+  $("sent").textContent = "";
+  $("sent").className = "sent";
 }
 
 function showMessage() {
