@@ -93,6 +93,9 @@ def spec_of_study(study: Study) -> StudySpec:
         questionnaires=study.questionnaires or {},
         completion_code=study.completion_code,
         redirect_url=study.redirect_url,
+        url_parameters=study.url_parameters or [],
+        screen_out_code=study.screen_out_code,
+        screen_out_url=study.screen_out_url,
         evaluation={"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         conditions=[
             {

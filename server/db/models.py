@@ -108,6 +108,13 @@ class Study(Base):
     """Replaced forms by name: a template's name or a whole form as data."""
     completion_code: Mapped[str | None] = mapped_column(String(64), nullable=True)
     redirect_url: Mapped[str | None] = mapped_column(Text, nullable=True)
+    url_parameters: Mapped[list[Any]] = mapped_column(default=list)
+    """Parameters of the study link kept with each participant beyond the recruiting
+    platforms' own (Prolific's ``PROLIFIC_PID``, ..., MTurk's ``workerId``, ...)."""
+    screen_out_code: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    """Shown to a participant who is screened out (consent refused, a failed attention check)."""
+    screen_out_url: Mapped[str | None] = mapped_column(Text, nullable=True)
+    """Where a screened-out participant is sent; placeholders as in ``redirect_url``."""
     evaluation_episodes: Mapped[int] = mapped_column(Integer, default=100)
     """Episodes each run's learned model is evaluated for; 0: none."""
     evaluation_model: Mapped[str] = mapped_column(String(16), default="q")
@@ -181,6 +188,14 @@ class Participant(Base):
     frames_sent: Mapped[int] = mapped_column(Integer, default=0)
     frames_shown: Mapped[int] = mapped_column(Integer, default=0)
     frames_dropped: Mapped[int] = mapped_column(Integer, default=0)
+    platform: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    """The study link's parameters from the recruiting platform (``PROLIFIC_PID``,
+    ``STUDY_ID``, ``SESSION_ID``, ``workerId``, ``assignmentId``, ``hitId`` and the study's
+    ``url_parameters``), as they came; None: the link had none."""
+    screened_out: Mapped[str | None] = mapped_column(String(32), nullable=True)
+    """Why the participant was screened out (``consent_refused``, ``attention_check``,
+    ``connection``); None: they were not."""
+    screened_out_at: Mapped[datetime | None] = mapped_column(nullable=True)
     pilot: Mapped[bool] = mapped_column(Boolean, default=False)
     """A simulated participant of a pilot (``coachable pilot``): shown as such in the monitor,
     left out of the results unless asked for, exported with this column, deletable at once."""

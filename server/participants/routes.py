@@ -14,6 +14,7 @@ from server.db.models import Participant, Study
 from server.deps import CurrentParticipant, DbDep
 from server.participants.join_limit import JoinLimitDep, client_address
 from server.participants.pages import page_answers
+from server.participants.recruiting import external_id, link_parameters
 from server.participants.service import (
     PageError,
     create_participant,
@@ -50,6 +51,12 @@ class Join(BaseModel):
 
     language: Annotated[str, Field(min_length=2, max_length=8), Storable] = "en"
     external_id: Annotated[str, Field(max_length=200), Storable] | None = None
+    parameters: Annotated[
+        dict[Annotated[str, Field(max_length=40), Storable], Annotated[str, Storable]],
+        Field(max_length=30),
+    ] = Field(default_factory=dict)
+    """The study link's query parameters; the recruiting platforms' and the study's
+    ``url_parameters`` are kept with the participant, the others dropped."""
 
 
 class Submission(BaseModel):
@@ -66,7 +73,10 @@ def _join(session: Session, slug: str, join: Join) -> dict[str, Any]:
     study = get_study(session, slug)
     if study is None:
         raise PageError("unknown_study", f"no study called {slug!r}")
-    participant, token = create_participant(session, study, join.language, join.external_id)
+    kept = link_parameters(study, join.parameters)
+    participant, token = create_participant(
+        session, study, join.language, external_id(join.external_id, kept), kept
+    )
     return {"token": token, **describe_participant(participant)}
 
 

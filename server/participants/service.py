@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from server.db.models import Participant, QuestionnaireResponse, Study, utcnow
 from server.participants.flow import QUESTIONNAIRES, Page, study_flow
+from server.participants.recruiting import screen_out, screens_out
 from server.security import new_token
 
 CODE_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"
@@ -124,7 +125,11 @@ def token_hash(token: str) -> str:
 
 
 def create_participant(
-    session: Session, study: Study, language: str = "en", external_id: str | None = None
+    session: Session,
+    study: Study,
+    language: str = "en",
+    external_id: str | None = None,
+    platform: dict[str, str] | None = None,
 ) -> tuple[Participant, str]:
     """A new participant of ``study`` with an anonymous code and an order; the participant and
     their secret token, which only its hash is stored of (so it is returned only here).
@@ -145,6 +150,7 @@ def create_participant(
         token_hash=token_hash(token),
         code=_new_code(session),
         external_id=external_id,
+        platform=platform or None,
         language=language,
         condition_order=assign_order(study, count, random.Random(secrets.randbits(64))),
         progress=0,
@@ -177,6 +183,8 @@ def condition_position(participant: Participant, page: Page) -> int | None:
 
 def _current(participant: Participant, index: int) -> Page:
     """The current page, which the page ``index`` a browser submits must be."""
+    if participant.screened_out is not None:
+        raise PageError("screened_out", "the participant was screened out of the study")
     if index != participant.progress:
         raise PageError(
             "wrong_page", f"page {index} is not the current page ({participant.progress})"
@@ -267,6 +275,10 @@ def submit_page(
         raise PageError("not_a_form", f"the {page.kind} page cannot be submitted")
     if page.kind == "consent" and answered(session, participant, index):
         return advance(participant)
+    refused = page.kind == "consent" and answers.get("consent") is False
+    if refused and screens_out(session.get(Study, participant.study_id)):
+        screen_out(participant, "consent_refused")
+        return page
     if page.kind == "consent" and answers.get("consent") is not True:
         raise PageError("no_consent", "the study needs the participant's consent to go on")
     if page.kind == "consent":
@@ -294,6 +306,7 @@ def describe_participant(participant: Participant) -> dict[str, Any]:
         "condition_order": participant.condition_order,
         "progress": participant.progress,
         "pages": len(participant_pages(participant)),
+        "screened_out": participant.screened_out,
         "page": {
             "index": participant.progress,
             "kind": page.kind,

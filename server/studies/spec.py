@@ -101,6 +101,8 @@ class ConditionSpec(BaseModel):
         return data
 
 
+UrlParameter = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]{0,39}$")]
+"""The name of a study link's parameter, e.g. ``cohort``."""
 QuestionnaireName = Literal["demographics", "impression", "final"]
 """The questionnaires of the flow a study may replace with its own."""
 
@@ -139,7 +141,19 @@ class StudySpec(BaseModel):
     """Shown on the thank-you page (e.g. a recruiting platform's completion code)."""
     redirect_url: Annotated[str, Field(pattern=r"^https?://\S+$", max_length=2000)] | None = None
     """Where the thank-you page sends the participant; ``{code}`` and ``{pid}`` are replaced
-    by the participant's ID code and recruiting-platform id."""
+    by the participant's ID code and recruiting-platform id, ``{PROLIFIC_PID}``,
+    ``{SESSION_ID}``, ``{workerId}``, ... by the link's parameters kept with the participant."""
+    url_parameters: Annotated[list[UrlParameter], Field(max_length=20)] = Field(
+        default_factory=list
+    )
+    """Parameters of the study link to keep with each participant (and to fill into the
+    redirects as ``{name}``) beyond Prolific's ``PROLIFIC_PID``, ``STUDY_ID``, ``SESSION_ID``
+    and MTurk's ``workerId``, ``assignmentId``, ``hitId``, which are always kept."""
+    screen_out_code: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-]{1,64}$")] | None = None
+    """Shown to a participant who is screened out: consent refused, a failed attention check
+    (a question with ``screen_out = true``), a connection unfit for the training."""
+    screen_out_url: Annotated[str, Field(pattern=r"^https?://\S+$", max_length=2000)] | None = None
+    """Where a screened-out participant is sent; placeholders as in ``redirect_url``."""
     evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
     conditions: Annotated[list[ConditionSpec], Field(min_length=1)]
 
