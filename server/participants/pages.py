@@ -240,6 +240,11 @@ def ordered_conditions(study: Study, participant: Participant) -> list[Condition
     return [by_position[p] for p in participant.condition_order]
 
 
+def times(view: View, n: int) -> str:
+    """``n`` times in the page's language ("once", "7 times")."""
+    return view.t("instructions.times_one") if n == 1 else view.t("instructions.times", n=n)
+
+
 def instruction_texts(view: View, conditions: list[Condition], index: int) -> dict[str, Any]:
     """The instructions of the participant's ``index``-th condition, as the forms word them."""
     condition = conditions[index]
@@ -253,12 +258,14 @@ def instruction_texts(view: View, conditions: list[Condition], index: int) -> di
         body.append(view.t("instructions.veto"))
     if condition.interaction_limit is not None:
         for kind in kinds:
-            body.append(view.t(f"instructions.limit.{kind}", limit=condition.interaction_limit))
+            limit = condition.interaction_limit
+            body.append(view.t(f"instructions.limit.{kind}", limit=limit, times=times(view, limit)))
         if veto:
             body.append(view.t("instructions.limit.veto_counts"))
     if condition.familiarization:
         body.append(view.t(f"instructions.{env}.familiarization"))
-    body += paragraphs(view.t(f"instructions.{env}.training", episodes=condition.episodes_per_run))
+    episodes = condition.episodes_per_run
+    body += paragraphs(view.t(f"instructions.{env}.training", times=times(view, episodes)))
     if condition.resettable:
         body.append(view.t(f"instructions.{env}.reset"))
     if condition.stoppable:
