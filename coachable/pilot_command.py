@@ -39,8 +39,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--speed",
         type=float,
         default=1.0,
-        help="the study's pilot speed: the step wait of pilot participants divided by it "
-        "(stored; the live session does not apply it yet; default: 1)",
+        help="train this many times faster than the study's pace (the study's pilot speed, "
+        "for pilot participants only; default: 1)",
     )
     parser.add_argument(
         "--url",

@@ -120,8 +120,8 @@ class Study(Base):
     evaluation_model: Mapped[str] = mapped_column(String(16), default="q")
     """``q`` or ``fused``: which model the evaluation plays."""
     pilot_speed: Mapped[float] = mapped_column(default=1.0)
-    """How much faster than the study's pace its pilot participants train (the step wait is
-    divided by it for participants marked ``pilot``); 1: at the study's pace."""
+    """How much faster than the study's pace its pilot participants train (their step wait,
+    countdown and playout delay are divided by it: ``LiveCondition.faster``); 1: at the pace."""
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
 
     conditions: Mapped[list[Condition]] = relationship(

@@ -41,14 +41,6 @@ def mark_pilot(session: Session, token: str) -> str:
     return participant.code
 
 
-def pilot_step_wait(step_wait_s: float, participant: Participant, study: Study) -> float:
-    """The seconds between steps ``participant`` trains at: the condition's step wait, divided
-    by the study's ``pilot_speed`` for a pilot participant, as it is for everyone else."""
-    if not participant.pilot or study.pilot_speed <= 0:
-        return step_wait_s
-    return step_wait_s / study.pilot_speed
-
-
 def form_of_page(session: Session, token: str) -> tuple[str, Form | None]:
     """The kind of the page the participant with ``token`` is on and its form (None: none)."""
     participant = participant_by_token(session, token)
