@@ -10,6 +10,7 @@ from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.responses import HTMLResponse, Response
+from fastapi.routing import APIRoute
 from fastapi.staticfiles import StaticFiles
 from jinja2 import Environment, select_autoescape
 
@@ -54,3 +55,17 @@ def mount_web(app: FastAPI) -> None:
         return HTMLResponse(_PLAIN.render(title="Coachable studies", studies=studies))
 
     app.include_router(pages_router)
+    answer_head(app)
+
+
+def answer_head(app: FastAPI) -> None:
+    """Let every route that answers GET answer HEAD too (a link checker's or a proxy's probe
+    is not a 405); called last, once every router is in."""
+    routes = list(app.routes)
+    while routes:
+        route = routes.pop()
+        if isinstance(route, APIRoute) and "GET" in route.methods:
+            route.methods.add("HEAD")
+        included = getattr(route, "original_router", None)  # an included router's own routes
+        if included is not None:
+            routes.extend(included.routes)

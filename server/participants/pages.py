@@ -13,6 +13,8 @@ thesis's texts and forms.
 
 from __future__ import annotations
 
+import base64
+import binascii
 import json
 import math
 import time
@@ -20,7 +22,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs
+from urllib.parse import parse_qs, quote
 
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -34,15 +36,6 @@ from server.forms.schema import Form, load_template, localize, templates, valida
 from server.i18n import default_catalog, negotiate
 from server.participants.flow import Page
 from server.participants.join_limit import JoinLimitDep, client_address
-from server.participants.recruiting import (
-    external_id,
-    fill_placeholders,
-    link_parameters,
-    link_query,
-    screen_out,
-    screen_out_page,
-    screens_out,
-)
 from server.participants.service import (
     PageError,
     code_due,
@@ -227,11 +220,12 @@ def consent_paragraphs(study: Study, lang: str) -> list[str] | None:
 
 
 def redirect_target(study: Study, participant: Participant) -> str | None:
-    """The study's redirect with ``{code}``, ``{pid}`` and the link's kept parameters
-    (``{PROLIFIC_PID}``, ...) filled in, URL-encoded; None: none."""
+    """The study's redirect with ``{code}`` and ``{pid}`` filled in, URL-encoded; None: none."""
     if not study.redirect_url:
         return None
-    return fill_placeholders(study.redirect_url, participant, study)
+    return study.redirect_url.replace("{code}", quote(participant.code, safe="")).replace(
+        "{pid}", quote(participant.external_id or "", safe="")
+    )
 
 
 def ordered_conditions(study: Study, participant: Participant) -> list[Condition]:
@@ -387,18 +381,20 @@ async def study_link(slug: str, request: Request, db: DbDep) -> Response:
             return unavailable(visit, slug, "study_closed")
         if visit.full:
             return unavailable(visit, slug, "study_full")
-        query = link_query(link_parameters(study, request.query_params))
-        return language_page(visit, slug, request.query_params.get("pid"), query=query)
+        return language_page(visit, slug, request.query_params.get("pid"))
     view = View(visit.lang, slug, study.name)
     token = request.cookies.get(token_cookie(slug), "")
-    return render_page(view, study, participant, visit.code_due, token=token)
+    answers, errors = refused_submission(request, slug, participant.progress)
+    response = render_page(
+        view, study, participant, visit.code_due, answers, errors, token=token, status=200
+    )
+    if refused_cookie(slug) in request.cookies:
+        response.delete_cookie(refused_cookie(slug), path=f"/s/{slug}")
+    return response
 
 
-def language_page(
-    visit: Visit, slug: str, pid: str | None, error: str | None = None, query: str = ""
-) -> Response:
-    """The first page: one button per language of the study, each labelled in its language;
-    ``query`` carries the recruiting platform's parameters on to the join."""
+def language_page(visit: Visit, slug: str, pid: str | None, error: str | None = None) -> Response:
+    """The first page: one button per language of the study, each labelled in its language."""
     assert visit.study is not None
     catalog = default_catalog()
     choices = [
@@ -410,7 +406,7 @@ def language_page(
         for code in visit.study.languages
     ]
     view = View(visit.lang, slug, visit.study.name)
-    return view.render("language.html", choices=choices, pid=pid or "", error=error, query=query)
+    return view.render("language.html", choices=choices, pid=pid or "", error=error)
 
 
 def render_page(
@@ -421,6 +417,7 @@ def render_page(
     answers: dict[str, Any] | None = None,
     errors: dict[str, str] | None = None,
     token: str = "",
+    status: int | None = None,
 ) -> HTMLResponse:
     """The participant's current page, with the answers and errors of a refused submission.
 
@@ -436,15 +433,13 @@ def render_page(
         "answers": answers or {},
         "errors": errors or {},
     }
-    status = 422 if errors else 200
-    if participant.screened_out is not None:
-        return view.render("screened_out.html", **screen_out_page(study, participant), **common)
+    if status is None:
+        status = 422 if errors else 200
     if page.kind == "consent" and code_due:
         return view.render("code.html", code=participant.code, **common)
     if page.kind == "consent":
         own = consent_paragraphs(study, view.lang)
-        refusable = screens_out(study)
-        return view.render("consent.html", status, consent_text=own, refusable=refusable, **common)
+        return view.render("consent.html", status, consent_text=own, **common)
     form = page_form(study, participant, page)
     if form is not None:
         return view.render(
@@ -476,6 +471,73 @@ def render_page(
     )
 
 
+REFUSED_MAX_AGE_S = 60
+"""Seconds a refused submission's answers and messages wait for the page they go back to."""
+REFUSED_MAX_BYTES = 3500
+"""The most a refused submission's cookie holds (browsers keep 4 kB a cookie)."""
+
+
+def refused_cookie(slug: str) -> str:
+    """The short-lived cookie carrying a refused submission back to its page."""
+    return f"coachable-{slug}-refused"
+
+
+def refuse(
+    slug: str, index: int, answers: Mapping[str, Any], errors: Mapping[str, str]
+) -> RedirectResponse:
+    """A refused submission answered with a redirect to its page (303), the answers and messages
+    in a cookie: the page is a GET, so Back or a reload never sends the form again.
+
+    Answers too long for a cookie stay out of it, longest first (the page's script keeps what
+    was typed, web/static/forms.js).
+    """
+    kept, said = dict(answers), dict(errors)
+
+    def encoded() -> str:
+        data = json.dumps({"page": index, "answers": kept, "errors": said})
+        return base64.urlsafe_b64encode(data.encode()).decode()
+
+    value = encoded()
+    while len(value) > REFUSED_MAX_BYTES and (kept or said):
+        texts = [k for k, v in kept.items() if isinstance(v, str) and v]
+        if texts:  # the longest text first: the page's script has it
+            del kept[max(texts, key=lambda k: len(kept[k]))]
+        elif kept:
+            kept.popitem()
+        else:  # a form of very many questions: the first messages, as many as fit
+            said.popitem()
+        value = encoded()
+    response = _redirect(slug)
+    response.set_cookie(
+        refused_cookie(slug),
+        value,
+        max_age=REFUSED_MAX_AGE_S,
+        path=f"/s/{slug}",
+        httponly=True,
+        samesite="lax",
+    )
+    return response
+
+
+def refused_submission(
+    request: Request, slug: str, progress: int
+) -> tuple[dict[str, Any], dict[str, str]]:
+    """The answers and messages of a submission of page ``progress`` refused just before."""
+    value = request.cookies.get(refused_cookie(slug))
+    if not value:
+        return {}, {}
+    try:
+        data = json.loads(base64.urlsafe_b64decode(value.encode()))
+    except (binascii.Error, ValueError, UnicodeDecodeError):
+        return {}, {}
+    if not isinstance(data, dict) or data.get("page") != progress:
+        return {}, {}
+    answers, errors = data.get("answers"), data.get("errors")
+    if not isinstance(answers, dict) or not isinstance(errors, dict):
+        return {}, {}
+    return answers, {str(k): str(v) for k, v in errors.items()}
+
+
 @router.post("/s/{slug}/join")
 async def join(slug: str, request: Request, db: DbDep, limiter: JoinLimitDep) -> Response:
     """Join with the chosen language (and the recruiting platform's ``pid``); once per browser.
@@ -498,19 +560,17 @@ async def join(slug: str, request: Request, db: DbDep, limiter: JoinLimitDep) ->
     fields = form_fields(await request.body())
     language = (fields.get("language") or [""])[0]
     pid = (fields.get("pid") or [""])[0].strip()[:200] or None
-    kept = link_parameters(visit.study, request.query_params)
 
     def create(session: Session) -> str:
         study = get_study(session, slug)
-        return create_participant(session, study, language, external_id(pid, kept), kept)[1]
+        return create_participant(session, study, language, pid)[1]
 
     try:
         token = await db.run(create)
     except PageError as err:
         if err.code in UNAVAILABLE_STATUS:
             return unavailable(visit, slug, err.code)
-        message = View(visit.lang, slug, "").t(f"errors.{err.code}")
-        return language_page(visit, slug, pid, message, link_query(kept))
+        return language_page(visit, slug, pid, View(visit.lang, slug, "").t(f"errors.{err.code}"))
     response = _redirect(slug)
     response.set_cookie(
         token_cookie(slug),
@@ -581,14 +641,9 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
     body = await request.body()
     form = page_form(study, participant, page)
     raw = _form_answers(body, form)
-    if page.kind == "consent" and raw.get("consent") == "no" and screens_out(study):
-        await _participant_step(db, participant, refuse_consent, index)
-        return _redirect(slug)
     if page.kind == "consent":
         if raw.get("consent") != "yes" and not visit.code_due:
-            return render_page(
-                view, study, participant, False, errors={"consent": view.t("consent.must_agree")}
-            )
+            return refuse(slug, index, {}, {"consent": view.t("consent.must_agree")})
         try:
             await _participant_step(db, participant, give_consent, index, passes={"study_full"})
         except PageError:  # the last place went to someone who consented first
@@ -600,19 +655,13 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
         raw = {}  # the instructions' form has no fields; a stray one is not an answer
     answers, errors = page_answers(study, participant, page, raw, visit.lang)
     if errors:
-        return render_page(view, study, participant, False, answers=raw, errors=errors)
+        return refuse(slug, index, raw, errors)
 
     def store(session: Session, found: Participant, at: int) -> None:
         submit_page(session, found, at, answers)
 
     await _participant_step(db, participant, store, index)
     return _redirect(slug)
-
-
-def refuse_consent(session: Session, participant: Participant, index: int) -> None:
-    """The participant refused consent on page ``index``: screened out, nothing stored."""
-    if index == participant.progress and current_page(participant).kind == "consent":
-        screen_out(participant, "consent_refused")
 
 
 @router.post("/s/{slug}/pages/{index}/code")

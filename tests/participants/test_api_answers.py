@@ -122,7 +122,8 @@ def test_the_api_and_the_html_form_refuse_the_same_answers_with_the_same_message
     browser.post(f"/s/{study}/pages/0", data={"consent": "yes"})
     browser.post(f"/s/{study}/pages/0/code")
     html = browser.post(f"/s/{study}/pages/1", data={"hand": "both", "fun": "99"})
-    assert api.status_code == html.status_code == 422
+    # The form's refusal comes back as a redirect to its page (Back never resubmits).
+    assert api.status_code == 422 and [r.status_code for r in html.history] == [303]
     for message in api.json()["detail"]["errors"].values():
         assert message in html.text
     assert set(api.json()["detail"]["errors"]) == {"hand", "fun", "story"}

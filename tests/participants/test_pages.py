@@ -109,9 +109,13 @@ def test_a_consent_without_the_tick_stays_on_the_consent_with_a_message(app, bro
     browser = browsers("de")
     join(browser, "no-tick", "de")
     refused = browser.post("/s/no-tick/pages/0", data={})
-    assert refused.status_code == 422
+    # A redirect to the page, not a page in answer to the POST: Back never sends it again.
+    assert [r.status_code for r in refused.history] == [303]
+    assert refused.status_code == 200 and refused.request.method == "GET"
     assert t("de", "consent.must_agree") in html.unescape(refused.text)
     assert stored(app, "no-tick")[0]["answers"] == {}
+    # The message was for that moment: a reload shows the page without it.
+    assert t("de", "consent.must_agree") not in html.unescape(browser.get("/s/no-tick").text)
 
 
 # -- a study's own texts and forms -------------------------------------------------------------
@@ -146,8 +150,12 @@ def test_a_study_asks_its_own_demographics_and_checks_them(app, browsers) -> Non
     assert "Stunden Videospiele pro Woche" in form.text and 'name="gender"' not in form.text
 
     refused = browser.post("/s/own-form/pages/1", data={"hours": "101"})
-    assert refused.status_code == 422
+    assert [r.status_code for r in refused.history] == [303] and refused.status_code == 200
     assert t("de", "form.errors.too_large", max="100") in html.unescape(refused.text)
+    assert 'name="hours" type="text" inputmode="decimal" value="101"' in refused.text  # kept
+    again = browser.get("/s/own-form")
+    assert t("de", "form.errors.too_large", max="100") not in html.unescape(again.text)
+    assert 'value="101"' not in again.text
     instructions = browser.post("/s/own-form/pages/1", data={"hours": "12"})
     assert h1(instructions).startswith(t("de", "instructions.title"))
     assert stored(app, "own-form")[0]["answers"][1] == ("demographics", {"hours": 12})
@@ -261,5 +269,74 @@ def test_form_bodies_that_are_not_utf8_or_hold_nul_are_taken_without_a_server_er
     (participant,) = stored(app, "raw-bytes")
     assert participant["external_id"] == "\ufffd\ufffdlab-7"
     page = browser.post("/s/raw-bytes/pages/0", content=b"consent=\xffyes", headers=headers)
-    assert page.status_code == 422 and h1(page) == t("en", "consent.title")  # not agreed
+    assert page.history[0].status_code == 303 and h1(page) == t("en", "consent.title")
+    assert t("en", "consent.must_agree") in html.unescape(page.text)  # not agreed
     assert stored(app, "raw-bytes")[0]["progress"] == 0
+
+
+STORY_FORM = {
+    "id": "story",
+    "languages": ["en", "de"],
+    "title": {"en": "Your story", "de": "Ihre Geschichte"},
+    "questions": [
+        {
+            "id": "story",
+            "kind": "text",
+            "multiline": True,
+            "max_length": 5000,
+            "label": {"en": "Tell us", "de": "Erzählen Sie"},
+        },
+        {**GAMES_FORM["questions"][0], "required": True},
+    ],
+}
+
+
+def test_a_refused_form_comes_back_with_the_answers_a_cookie_holds(app, browsers) -> None:
+    add_study(app, "long-answers", questionnaires={"demographics": STORY_FORM})
+    browser = browsers()
+    join(browser, "long-answers")
+    browser.post("/s/long-answers/pages/0", data={"consent": "yes"})
+    browser.post("/s/long-answers/pages/0/code")
+    short = browser.post("/s/long-answers/pages/1", data={"story": "Once <upon>", "hours": "x"})
+    assert short.history[0].status_code == 303
+    assert t("en", "form.errors.not_a_number") in html.unescape(short.text)
+    assert "Once &lt;upon&gt;</textarea>" in short.text and 'value="x"' in short.text
+    # Too long for a cookie: the message and the short answer come back, the long text stays
+    # with the page's script (web/static/forms.js, tested in Chromium).
+    long = browser.post("/s/long-answers/pages/1", data={"story": "ä" * 3000, "hours": "x"})
+    assert long.history[0].status_code == 303
+    assert t("en", "form.errors.not_a_number") in html.unescape(long.text)
+    assert 'value="x"' in long.text and "ääää" not in long.text
+    assert stored(app, "long-answers")[0]["progress"] == 1
+
+
+# -- what every page has -----------------------------------------------------------------------
+
+
+def test_every_page_links_a_favicon_that_exists_and_head_is_answered_where_get_is(
+    app, browsers
+) -> None:
+    add_study(app, "head-and-icon")
+    browser = browsers()
+    page = browser.get("/s/head-and-icon")
+    assert '<link rel="icon" href="/static/favicon.svg"' in page.text
+    icon = browser.get("/static/favicon.svg")
+    assert icon.status_code == 200 and icon.text.startswith("<svg")
+    for url in ("/", "/s/head-and-icon", "/static/favicon.svg", "/admin/login"):
+        head = browser.runner.run(browser.client.head(url))
+        get = browser.runner.run(browser.client.get(url))
+        assert head.status_code == get.status_code, url
+        assert head.content == b"", url
+
+
+def test_the_required_hint_only_on_a_form_with_required_questions(app, browsers) -> None:
+    hours = {**GAMES_FORM["questions"][0], "required": False}
+    optional = {**GAMES_FORM, "id": "optional_games", "questions": [hours]}
+    add_study(app, "no-required", questionnaires={"demographics": optional})
+    add_study(app, "required", questionnaires={"demographics": "demographics"})
+    for slug, shown in (("no-required", False), ("required", True)):
+        browser = browsers()
+        join(browser, slug)
+        browser.post(f"/s/{slug}/pages/0", data={"consent": "yes"})
+        form = browser.post(f"/s/{slug}/pages/0/code")
+        assert (t("en", "form.required_hint") in html.unescape(form.text)) == shown, slug

@@ -55,6 +55,28 @@ function copyCode(button) {
   });
 }
 
+/** Keep what was typed into a form's text fields until the server has taken it: a refused
+ * submission comes back as a new page, whose text fields the server may not fill in (a cookie
+ * holds only so much), and these refill the ones it left empty. */
+function keepTyped(form) {
+  const key = `coachable-typed:${form.getAttribute("action")}`;
+  const fields = () => form.querySelectorAll("textarea[name], input[type=text][name]");
+  form.addEventListener("submit", () => {
+    const typed = {};
+    for (const field of fields()) if (field.value) typed[field.name] = field.value;
+    sessionStorage.setItem(key, JSON.stringify(typed));
+  });
+  const typed = JSON.parse(sessionStorage.getItem(key) ?? "{}");
+  if (!document.getElementById("error-summary")) {
+    sessionStorage.removeItem(key);
+    return;
+  }
+  for (const field of fields()) {
+    if (!field.value && typed[field.name]) field.value = typed[field.name];
+  }
+}
+
+document.querySelectorAll("form.questionnaire").forEach(keepTyped);
 document.querySelectorAll("form.once").forEach(sendOnce);
 document.querySelectorAll("textarea[data-left]").forEach(countCharacters);
 document.querySelectorAll("[data-copy]").forEach(copyCode);
