@@ -22,7 +22,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
-from urllib.parse import parse_qs, quote
+from urllib.parse import parse_qs
 
 from fastapi import APIRouter, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
@@ -36,6 +36,15 @@ from server.forms.schema import Form, load_template, localize, templates, valida
 from server.i18n import default_catalog, negotiate
 from server.participants.flow import Page
 from server.participants.join_limit import JoinLimitDep, client_address
+from server.participants.recruiting import (
+    external_id,
+    fill_placeholders,
+    link_parameters,
+    link_query,
+    screen_out,
+    screen_out_page,
+    screens_out,
+)
 from server.participants.service import (
     PageError,
     code_due,
@@ -220,12 +229,11 @@ def consent_paragraphs(study: Study, lang: str) -> list[str] | None:
 
 
 def redirect_target(study: Study, participant: Participant) -> str | None:
-    """The study's redirect with ``{code}`` and ``{pid}`` filled in, URL-encoded; None: none."""
+    """The study's redirect with ``{code}``, ``{pid}`` and the link's kept parameters
+    (``{PROLIFIC_PID}``, ...) filled in, URL-encoded; None: none."""
     if not study.redirect_url:
         return None
-    return study.redirect_url.replace("{code}", quote(participant.code, safe="")).replace(
-        "{pid}", quote(participant.external_id or "", safe="")
-    )
+    return fill_placeholders(study.redirect_url, participant, study)
 
 
 def ordered_conditions(study: Study, participant: Participant) -> list[Condition]:
@@ -381,7 +389,8 @@ async def study_link(slug: str, request: Request, db: DbDep) -> Response:
             return unavailable(visit, slug, "study_closed")
         if visit.full:
             return unavailable(visit, slug, "study_full")
-        return language_page(visit, slug, request.query_params.get("pid"))
+        query = link_query(link_parameters(study, request.query_params))
+        return language_page(visit, slug, request.query_params.get("pid"), query=query)
     view = View(visit.lang, slug, study.name)
     token = request.cookies.get(token_cookie(slug), "")
     answers, errors = refused_submission(request, slug, participant.progress)
@@ -393,8 +402,11 @@ async def study_link(slug: str, request: Request, db: DbDep) -> Response:
     return response
 
 
-def language_page(visit: Visit, slug: str, pid: str | None, error: str | None = None) -> Response:
-    """The first page: one button per language of the study, each labelled in its language."""
+def language_page(
+    visit: Visit, slug: str, pid: str | None, error: str | None = None, query: str = ""
+) -> Response:
+    """The first page: one button per language of the study, each labelled in its language;
+    ``query`` carries the recruiting platform's parameters on to the join."""
     assert visit.study is not None
     catalog = default_catalog()
     choices = [
@@ -406,7 +418,7 @@ def language_page(visit: Visit, slug: str, pid: str | None, error: str | None = 
         for code in visit.study.languages
     ]
     view = View(visit.lang, slug, visit.study.name)
-    return view.render("language.html", choices=choices, pid=pid or "", error=error)
+    return view.render("language.html", choices=choices, pid=pid or "", error=error, query=query)
 
 
 def render_page(
@@ -435,11 +447,14 @@ def render_page(
     }
     if status is None:
         status = 422 if errors else 200
+    if participant.screened_out is not None:
+        return view.render("screened_out.html", **screen_out_page(study, participant), **common)
     if page.kind == "consent" and code_due:
         return view.render("code.html", code=participant.code, **common)
     if page.kind == "consent":
         own = consent_paragraphs(study, view.lang)
-        return view.render("consent.html", status, consent_text=own, **common)
+        refusable = screens_out(study)
+        return view.render("consent.html", status, consent_text=own, refusable=refusable, **common)
     form = page_form(study, participant, page)
     if form is not None:
         return view.render(
@@ -560,17 +575,19 @@ async def join(slug: str, request: Request, db: DbDep, limiter: JoinLimitDep) ->
     fields = form_fields(await request.body())
     language = (fields.get("language") or [""])[0]
     pid = (fields.get("pid") or [""])[0].strip()[:200] or None
+    kept = link_parameters(visit.study, request.query_params)
 
     def create(session: Session) -> str:
         study = get_study(session, slug)
-        return create_participant(session, study, language, pid)[1]
+        return create_participant(session, study, language, external_id(pid, kept), kept)[1]
 
     try:
         token = await db.run(create)
     except PageError as err:
         if err.code in UNAVAILABLE_STATUS:
             return unavailable(visit, slug, err.code)
-        return language_page(visit, slug, pid, View(visit.lang, slug, "").t(f"errors.{err.code}"))
+        message = View(visit.lang, slug, "").t(f"errors.{err.code}")
+        return language_page(visit, slug, pid, message, link_query(kept))
     response = _redirect(slug)
     response.set_cookie(
         token_cookie(slug),
@@ -641,6 +658,9 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
     body = await request.body()
     form = page_form(study, participant, page)
     raw = _form_answers(body, form)
+    if page.kind == "consent" and raw.get("consent") == "no" and screens_out(study):
+        await _participant_step(db, participant, refuse_consent, index)
+        return _redirect(slug)
     if page.kind == "consent":
         if raw.get("consent") != "yes" and not visit.code_due:
             return refuse(slug, index, {}, {"consent": view.t("consent.must_agree")})
@@ -662,6 +682,12 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
 
     await _participant_step(db, participant, store, index)
     return _redirect(slug)
+
+
+def refuse_consent(session: Session, participant: Participant, index: int) -> None:
+    """The participant refused consent on page ``index``: screened out, nothing stored."""
+    if index == participant.progress and current_page(participant).kind == "consent":
+        screen_out(participant, "consent_refused")
 
 
 @router.post("/s/{slug}/pages/{index}/code")
