@@ -4,7 +4,7 @@ Joining needs no account, so a script could otherwise make participants as fast 
 answers (30 in 0.7 s). Each server process counts the joins it admitted over a sliding window;
 beyond the limit of the address or of the study the join is refused (429 with ``Retry-After``)
 and nobody is created. A participant counts against the study's cap only once they have
-consented (``service.consented_count``), so joins alone fill no study.
+consented (``service.participant_count``), so joins alone fill no study.
 """
 
 from __future__ import annotations
