@@ -1,9 +1,11 @@
 """Questionnaires as researchers write them down, and the check of a participant's answers.
 
 A ``Form`` is a list of questions with their texts in every language the form declares; the
-thesis's forms (appendix B) ship as templates in ``templates/``. Five kinds of question:
+thesis's forms (appendix B) ship as templates in ``templates/``. Six kinds of question:
 ``choice`` (one option), ``multi`` (any options), ``likert`` (a point 1..``points`` between two
-labelled ends), ``text`` (free text up to ``max_length``) and ``number`` (within ``min``/``max``).
+labelled ends), ``text`` (free text up to ``max_length``), ``number`` (within ``min``/``max``) and
+``attention`` (an attention check: a choice whose label instructs the answer, ``instructed``;
+shown as a choice, failed by any other answer, screening out where ``screen_out`` says so).
 
 Questions carry no conditions of their own: a study that does not vary the speed simply uses a
 form without the speed questions (``final_mountain_car`` rather than ``final_taxi``). Every field
@@ -32,7 +34,7 @@ OptionValue = Annotated[str, Field(pattern=r"^[a-z0-9][a-z0-9_]{0,39}$")]
 Language = Annotated[str, Field(pattern=r"^[a-z]{2,3}$")]
 Text = dict[Language, Annotated[str, Field(min_length=1, max_length=10_000)]]
 """One text per language code, e.g. ``{"en": "Gender", "de": "Geschlecht"}``."""
-QuestionKind = Literal["choice", "multi", "likert", "text", "number"]
+QuestionKind = Literal["choice", "multi", "likert", "text", "number", "attention"]
 
 DEFAULT_TEXT_LENGTH = 2000
 """Characters a free-text answer may have when the question does not say."""
@@ -74,6 +76,12 @@ class Question(BaseModel):
     """number: the largest accepted answer."""
     integer: bool | None = None
     """number: only whole numbers (default False)."""
+    instructed: OptionValue | None = None
+    """attention: the option the label instructs the participant to choose (an attention
+    check, shown as a choice question: "To show that you read this, choose 'Blue'")."""
+    screen_out: bool | None = None
+    """attention: screen out a participant who fails the check, if the study defines a
+    screen-out code or redirect (default False: the answer is only recorded)."""
 
     @model_validator(mode="after")
     def _check_kind(self) -> Question:
@@ -84,14 +92,26 @@ class Question(BaseModel):
             "likert": {"points", "low", "high"},
             "text": {"max_length", "multiline"},
             "number": {"min", "max", "integer"},
+            "attention": {"options", "instructed", "screen_out"},
         }[self.kind]
-        for field in ("options", "points", "low", "high", "max_length", "multiline"):
+        for field in ("options", "points", "low", "high", "max_length", "multiline", "instructed"):
             if field not in allowed and getattr(self, field) not in (None, []):
                 raise ValueError(f"{where}: {field} does not apply to a {self.kind} question")
-        for field in ("min", "max", "integer"):
+        for field in ("min", "max", "integer", "screen_out"):
             if field not in allowed and getattr(self, field) is not None:
                 raise ValueError(f"{where}: {field} does not apply to a {self.kind} question")
-        if self.kind in ("choice", "multi"):
+        if self.kind == "attention":
+            offered = [o.value for o in self.options]
+            if self.instructed is None:
+                raise ValueError(
+                    f"{where}: instructed: an attention check needs the option to choose"
+                )
+            if self.instructed not in offered:
+                raise ValueError(
+                    f"{where}: instructed: {self.instructed!r} is not one of the options {offered}"
+                )
+            self.screen_out = bool(self.screen_out)
+        if self.kind in ("choice", "multi", "attention"):
             if len(self.options) < 2:
                 raise ValueError(f"{where}: options: a {self.kind} question needs two or more")
             values = [o.value for o in self.options]
@@ -212,7 +232,10 @@ def localize(form: Form, lang: str | None) -> dict[str, Any]:
     for q in form.questions:
         shown: dict[str, Any] = {"id": q.id, "kind": q.kind, "label": q.label[code]}
         shown["required"] = q.required
-        if q.kind in ("choice", "multi"):
+        if q.kind == "attention":
+            # Shown as any choice question: the page must not tell the check apart.
+            shown["kind"] = "choice"
+        if q.kind in ("choice", "multi", "attention"):
             shown["options"] = [{"value": o.value, "label": o.label[code]} for o in q.options]
         elif q.kind == "likert":
             shown.update(points=q.points, low=text(q.low), high=text(q.high))
@@ -260,7 +283,7 @@ def _shown(bound: float) -> str:
 
 def _check(question: Question, value: Any) -> tuple[Any, tuple[str, dict[str, Any]] | None]:
     """The clean answer to ``question``, or the catalog key and arguments of its error."""
-    if question.kind == "choice":
+    if question.kind in ("choice", "attention"):
         offered = {o.value for o in question.options}
         if isinstance(value, str) and value in offered:
             return value, None
@@ -304,7 +327,21 @@ _UNANSWERED = {
     "multi": "form.errors.choose_at_least_one",
     "text": "form.errors.required",
     "number": "form.errors.required",
+    "attention": "form.errors.choose_one",
 }
+
+
+def failed_checks(form: Form, answers: Mapping[str, Any]) -> list[str]:
+    """The attention checks of ``form`` whose answer is not the instructed one, by id."""
+    return [
+        q.id for q in form.questions if q.kind == "attention" and answers.get(q.id) != q.instructed
+    ]
+
+
+def screening_checks(form: Form, answers: Mapping[str, Any]) -> list[str]:
+    """The failed attention checks that screen a participant out (``screen_out = true``)."""
+    screening = {q.id for q in form.questions if q.kind == "attention" and q.screen_out}
+    return [q for q in failed_checks(form, answers) if q in screening]
 
 
 def validate_answers(

@@ -32,7 +32,14 @@ from sqlalchemy.orm import Session
 from envs import study_info
 from server.db.models import Condition, Participant, Study
 from server.deps import DbDep
-from server.forms.schema import Form, load_template, localize, templates, validate_answers
+from server.forms.schema import (
+    Form,
+    load_template,
+    localize,
+    screening_checks,
+    templates,
+    validate_answers,
+)
 from server.i18n import default_catalog, negotiate
 from server.participants.flow import Page
 from server.participants.join_limit import JoinLimitDep, client_address
@@ -677,8 +684,10 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
     if errors:
         return refuse(slug, index, raw, errors)
 
+    failed = form is not None and bool(screening_checks(form, answers))
+
     def store(session: Session, found: Participant, at: int) -> None:
-        submit_page(session, found, at, answers)
+        submit_page(session, found, at, answers, failed)
 
     await _participant_step(db, participant, store, index)
     return _redirect(slug)

@@ -12,8 +12,9 @@ from sqlalchemy.orm import Session
 
 from server.db.models import Participant, Study
 from server.deps import CurrentParticipant, DbDep
+from server.forms.schema import screening_checks
 from server.participants.join_limit import JoinLimitDep, client_address
-from server.participants.pages import page_answers
+from server.participants.pages import page_answers, page_form
 from server.participants.recruiting import external_id, link_parameters
 from server.participants.service import (
     PageError,
@@ -127,6 +128,10 @@ def _submit(
         answers, errors = page_answers(study, participant, page, answers, participant.language)
         if errors:
             raise AnswersRefused(errors)
+        form = page_form(study, participant, page)
+        failed = form is not None and bool(screening_checks(form, answers))
+        submit_page(session, participant, index, answers, failed)
+        return describe_participant(participant)
     submit_page(session, participant, index, answers)
     return describe_participant(participant)
 

@@ -262,13 +262,18 @@ def confirm_code(session: Session, participant: Participant, index: int) -> Page
 
 
 def submit_page(
-    session: Session, participant: Participant, index: int, answers: dict[str, Any]
+    session: Session,
+    participant: Participant,
+    index: int,
+    answers: dict[str, Any],
+    failed_screening: bool = False,
 ) -> Page:
     """Store the answers of page ``index`` and move on; returns the next page.
 
     Only the current page can be submitted, once; the training page ends through the live
     session, never by a form. Consent given on the consent page's first screen
-    (:func:`give_consent`) is kept as it is.
+    (:func:`give_consent`) is kept as it is. ``failed_screening``: the answers fail an
+    attention check that screens out (``screening_checks``), and the study has a screen-out.
     """
     page = _current(participant, index)
     if page.kind in ("training", "done"):
@@ -285,6 +290,10 @@ def submit_page(
         _take_place(session, participant)
     if page.kind in QUESTIONNAIRES:
         _store_answers(session, participant, index, page, answers)
+    if failed_screening and screens_out(session.get(Study, participant.study_id)):
+        # The answers are kept (the check's too); the participant goes no further.
+        screen_out(participant, "attention_check")
+        return page
     return advance(participant)
 
 

@@ -234,3 +234,13 @@ def test_the_dashboard_pilots_in_the_background_and_deletes_in_one_action(tmp_pa
         assert counts(server.db, pilot=True) == dict.fromkeys(TABLES, 0)
     finally:
         server.stop()
+
+
+def test_a_pilot_passes_attention_checks() -> None:
+    from server.forms.schema import Form, failed_checks
+    from tests.participants.test_attention_checks import CHECK, form_with
+
+    form = Form.model_validate(form_with({**CHECK, "screen_out": True}))
+    for seed in range(10):
+        answers = plausible_answers(form, random.Random(seed))
+        assert failed_checks(form, answers) == []
