@@ -71,7 +71,19 @@ def worker_main(sock: socket.socket) -> None:
     gc.collect()
     gc.freeze()  # as in the server process: no full collection walks the imported modules
     hosts: dict[str, AgentHost] = {}
-    _send(sock, (0, True, "ready"))
+    try:
+        _send(sock, (0, True, "ready"))
+        _serve(sock, hosts)
+    except (BrokenPipeError, ConnectionResetError):
+        pass  # the server went away (it stopped, or was killed): nothing to answer any more
+    finally:
+        sock.close()
+
+
+def _serve(sock: socket.socket, hosts: dict[str, Any]) -> None:
+    """Answer each request in turn until the server closes its end."""
+    from server.live.agent_host import AgentHost
+
     while (message := _recv(sock)) is not None:
         request_id, op, key, args = message
         try:
@@ -88,7 +100,6 @@ def worker_main(sock: socket.socket) -> None:
         except Exception as err:  # the session that asked gets the error, the worker goes on
             reply = (request_id, False, f"{type(err).__name__}: {err}")
         _send(sock, reply)
-    sock.close()
 
 
 # -- on the event loop ---------------------------------------------------------------------------

@@ -5,6 +5,9 @@ from __future__ import annotations
 import asyncio
 import os
 import signal
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -44,3 +47,41 @@ def test_requests_are_served_in_order_and_a_dead_worker_is_replaced():
             await pool.close()
 
     asyncio.run(scenario())
+
+
+WORKER_LEFT_BEHIND = """
+import multiprocessing, pickle, socket, struct, sys
+from server.live.condition import LiveCondition
+from server.live.worker_api import RunSpec
+from server.live.workers import worker_main
+
+if __name__ == "__main__":
+    ours, theirs = socket.socketpair()
+    worker = multiprocessing.get_context("spawn").Process(target=worker_main, args=(theirs,))
+    worker.start()
+    theirs.close()
+    header = ours.recv(4)
+    ours.recv(struct.unpack(">I", header)[0])  # ready
+    spec = RunSpec(LiveCondition.of("mountain_car", "tamer", "feedback"))
+    request = pickle.dumps((1, "open", "a", (spec,)))
+    ours.sendall(struct.pack(">I", len(request)) + request)
+    ours.close()  # the server stops while the worker builds the run
+    worker.join(60)
+    sys.exit(worker.exitcode)
+"""
+
+
+def test_a_worker_whose_server_went_away_mid_request_exits_quietly(tmp_path):
+    script = tmp_path / "left_behind.py"
+    script.write_text(WORKER_LEFT_BEHIND)
+    root = Path(__file__).resolve().parents[2]
+    done = subprocess.run(
+        [sys.executable, str(script)],
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr and "BrokenPipeError" not in done.stderr
