@@ -98,6 +98,8 @@ class Settings(BaseSettings):
     """Participants all addresses together may create in one study within ``join_window_s``."""
     join_window_s: float = Field(default=60.0, gt=0)
     """Seconds over which joins are counted."""
+    attention_idle_s: float = Field(default=10.0, gt=0)
+    """Seconds without any input after which the training page reports an idle span."""
     max_body_bytes: int = Field(default=1_048_576, ge=1024)
     """Largest request body, in bytes, on every route: a larger one is answered 413 before any
     route reads it (a page's answers are at most 200 000 characters)."""

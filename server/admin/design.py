@@ -96,6 +96,7 @@ def spec_of_study(study: Study) -> StudySpec:
         url_parameters=study.url_parameters or [],
         screen_out_code=study.screen_out_code,
         screen_out_url=study.screen_out_url,
+        fullscreen=study.fullscreen,
         evaluation={"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         conditions=[
             {

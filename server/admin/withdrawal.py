@@ -20,6 +20,7 @@ from sqlalchemy.orm import Session
 
 from server.db.engine import Database
 from server.db.models import (
+    AttentionEvent,
     Checkpoint,
     Episode,
     Evaluation,
@@ -50,6 +51,7 @@ def participant_tables(participant_id: int) -> list[tuple[str, Any, Any]]:
     return [
         ("steps", Step, Step.episode_id.in_(episodes)),
         ("interactions", Interaction, Interaction.run_id.in_(runs)),
+        ("attention events", AttentionEvent, AttentionEvent.participant_id == participant_id),
         ("checkpoints", Checkpoint, Checkpoint.run_id.in_(runs)),
         ("evaluations", Evaluation, Evaluation.run_id.in_(runs)),
         ("episodes", Episode, Episode.run_id.in_(runs)),

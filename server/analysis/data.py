@@ -145,6 +145,37 @@ def pilot_count(session: Session, study: Study) -> int:
     return int(session.scalar(query) or 0)
 
 
+def attention_by_participant(
+    session: Session, study: Study, pilots: bool = False
+) -> list[dict[str, Any]]:
+    """Per participant with episodes: seconds hidden and idle and attention events over all
+    their episodes (familiarizations too: the page was watched then as well)."""
+    query = (
+        select(
+            Participant.code,
+            func.count(Episode.id),
+            func.coalesce(func.sum(Episode.hidden_s), 0.0),
+            func.coalesce(func.sum(Episode.idle_s), 0.0),
+            func.coalesce(func.sum(Episode.attention_events), 0),
+        )
+        .join(TrainingRun, TrainingRun.participant_id == Participant.id)
+        .join(Episode, Episode.run_id == TrainingRun.id)
+        .where(Participant.study_id == study.id, pilots_kept(pilots))
+        .group_by(Participant.id, Participant.code)
+        .order_by(Participant.id)
+    )
+    return [
+        {
+            "participant": code,
+            "episodes": int(n),
+            "hidden_s": float(hidden),
+            "idle_s": float(idle),
+            "events": int(events),
+        }
+        for code, n, hidden, idle, events in session.execute(query)
+    ]
+
+
 def load_answers(
     session: Session, study: Study, pilots: bool = False
 ) -> list[tuple[str, int | None, dict[str, Any]]]:

@@ -12,6 +12,7 @@ from sqlalchemy.orm import Session
 
 from server.analysis.data import (
     RunRecord,
+    attention_by_participant,
     load_answers,
     load_runs,
     pilot_count,
@@ -212,6 +213,7 @@ def study_results(
         "conditions": per_condition,
         "between_conditions": between_conditions(conditions, records, alpha),
         "first_vs_last": first_vs_last(conditions, records, alpha),
+        "attention": attention_by_participant(session, study, pilots),
         "questionnaires": questionnaire_summary(
             load_answers(session, study, pilots), {c.position: c.name for c in conditions}
         ),

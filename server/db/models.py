@@ -119,6 +119,8 @@ class Study(Base):
     """Episodes each run's learned model is evaluated for; 0: none."""
     evaluation_model: Mapped[str] = mapped_column(String(16), default="q")
     """``q`` or ``fused``: which model the evaluation plays."""
+    fullscreen: Mapped[bool] = mapped_column(Boolean, default=False)
+    """Whether the training page asks the participant to go fullscreen before training."""
     pilot_speed: Mapped[float] = mapped_column(default=1.0)
     """How much faster than the study's pace its pilot participants train (their step wait,
     countdown and playout delay are divided by it: ``LiveCondition.faster``); 1: at the pace."""
@@ -298,6 +300,13 @@ class Episode(Base):
     """Times the pace slipped: after a pause, or a step more than one step late."""
     t_started: Mapped[float | None] = mapped_column(nullable=True)
     t_ended: Mapped[float | None] = mapped_column(nullable=True)
+    hidden_s: Mapped[float] = mapped_column(default=0.0)
+    """Seconds of the episode during which the training page was hidden (another tab, the
+    window minimised), from its ``AttentionEvent`` rows."""
+    idle_s: Mapped[float] = mapped_column(default=0.0)
+    """Seconds of the episode within spans without any input longer than ``attention_idle_s``."""
+    attention_events: Mapped[int] = mapped_column(Integer, default=0)
+    """The page's attention events during the episode (hidden, blur, fullscreen left, idle)."""
 
 
 class Step(Base):
@@ -358,6 +367,32 @@ class Interaction(Base):
     credited: Mapped[list[Any]] = mapped_column(default=list)
     """[step, weight] pairs the feedback was credited to."""
     planned_after: Mapped[int | None] = mapped_column(Integer, nullable=True)
+
+
+class AttentionEvent(Base):
+    """The training page hidden or shown, losing or regaining focus, leaving or entering
+    fullscreen, or idle without input: what the page reported, when, and on whose clock."""
+
+    __tablename__ = "attention_event"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), index=True
+    )
+    episode_id: Mapped[int | None] = mapped_column(
+        ForeignKey("episode.id", ondelete="CASCADE"), nullable=True
+    )
+    """The episode running at the event's corrected time; None: between episodes."""
+    kind: Mapped[str] = mapped_column(String(24))
+    """``hidden``, ``visible``, ``blur``, ``focus``, ``fullscreen_exit``, ``fullscreen_enter``,
+    ``idle_start`` (the last input, once the idle limit has passed), ``idle_end``."""
+    t_browser: Mapped[float] = mapped_column()
+    t_server: Mapped[float] = mapped_column()
+    """The event on the server's clock: the browser time mapped with the run's clock offset,
+    the receive time where none is known yet."""
+    t_received: Mapped[float] = mapped_column()
+    clock_offset: Mapped[float | None] = mapped_column(nullable=True)
+    """Browser minus server clock used for ``t_server``, seconds (None: none known)."""
 
 
 class Checkpoint(Base):

@@ -15,6 +15,7 @@ from sqlalchemy import Select, select
 from sqlalchemy.orm import Session
 
 from server.db.models import (
+    AttentionEvent,
     Condition,
     Episode,
     Evaluation,
@@ -101,6 +102,7 @@ TABLE_MODELS: dict[str, Any] = {
     "steps": Step,
     "interactions": Interaction,
     "evaluations": Evaluation,
+    "attention_events": AttentionEvent,
 }
 
 
@@ -140,6 +142,11 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
         "interactions": rows(session, Interaction, lambda q: q.where(Interaction.run_id.in_(runs))),
         "evaluations": evaluations,
         "evaluation_episodes": evaluation_episode_rows(evaluations),
+        "attention_events": rows(
+            session,
+            AttentionEvent,
+            lambda q: q.where(AttentionEvent.participant_id.in_(participants)),
+        ),
     }
 
 

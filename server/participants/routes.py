@@ -13,6 +13,7 @@ from sqlalchemy.orm import Session
 from server.db.models import Participant, Study
 from server.deps import CurrentParticipant, DbDep
 from server.forms.schema import screening_checks
+from server.participants.attention import router as attention_router
 from server.participants.join_limit import JoinLimitDep, client_address
 from server.participants.pages import page_answers, page_form
 from server.participants.recruiting import external_id, link_parameters
@@ -149,3 +150,6 @@ async def submit(
         raise HTTPException(422, detail) from None
     except PageError as err:
         raise HTTPException(409, {"code": err.code, "message": str(err)}) from None
+
+
+router.include_router(attention_router)

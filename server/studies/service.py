@@ -47,6 +47,7 @@ def study_options(spec: StudySpec) -> dict[str, Any]:
         "url_parameters": list(spec.url_parameters),
         "screen_out_code": spec.screen_out_code,
         "screen_out_url": spec.screen_out_url,
+        "fullscreen": spec.fullscreen,
         "evaluation_episodes": spec.evaluation.episodes,
         "evaluation_model": spec.evaluation.model,
     }
@@ -129,6 +130,7 @@ def describe_study(study: Study, base_url: str) -> dict[str, Any]:
         "url_parameters": study.url_parameters or [],
         "screen_out_code": study.screen_out_code,
         "screen_out_url": study.screen_out_url,
+        "fullscreen": study.fullscreen,
         "evaluation": {"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         "link": study_link(study, base_url),
         "conditions": [describe_condition(c) for c in study.conditions],

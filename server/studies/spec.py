@@ -154,6 +154,8 @@ class StudySpec(BaseModel):
     (a question with ``screen_out = true``), a connection unfit for the training."""
     screen_out_url: Annotated[str, Field(pattern=r"^https?://\S+$", max_length=2000)] | None = None
     """Where a screened-out participant is sent; placeholders as in ``redirect_url``."""
+    fullscreen: bool = False
+    """Ask the participant to go fullscreen before training (leaving it is recorded anyway)."""
     evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
     conditions: Annotated[list[ConditionSpec], Field(min_length=1)]
 

@@ -14,6 +14,7 @@ from server.admin.accounts import create_admin
 from server.admin.withdrawal import held_data, participant_by_code
 from server.db.engine import Database
 from server.db.models import (
+    AttentionEvent,
     Checkpoint,
     Episode,
     Evaluation,
@@ -33,6 +34,7 @@ from tests.server.conftest import add_study, fast_condition, join_training, star
 TABLES = {
     Step: "steps",
     Interaction: "interactions",
+    AttentionEvent: "attention events",
     Checkpoint: "checkpoints",
     Evaluation: "evaluations",
     Episode: "episodes",
@@ -60,6 +62,17 @@ def with_checkpoint_and_evaluation(session, code: str) -> int:
         Checkpoint(run_id=run.id, kind="run", episodes_done=4, episode_index=4, agent=b"model")
     )
     session.add(Evaluation(run_id=run.id, model="q", episodes=2, status="pending"))
+    episode = session.scalar(select(Episode).where(Episode.run_id == run.id))
+    session.add(
+        AttentionEvent(
+            participant_id=participant.id,
+            episode_id=episode.id,
+            kind="hidden",
+            t_browser=1.0,
+            t_server=1.0,
+            t_received=1.0,
+        )
+    )
     return participant.id
 
 
@@ -74,6 +87,7 @@ def test_a_withdrawal_deletes_every_row_of_the_participant_and_nothing_else(
     assert held == {
         "steps": 2 * 3 * 4 * 3,
         "interactions": held["interactions"],
+        "attention events": 1,
         "checkpoints": 1,
         "evaluations": 1,
         "episodes": 2 * 3 * 4,

@@ -651,3 +651,8 @@ function hideMessage() {
 window.addEventListener("keydown", onKey);
 banner(t("training.connecting"));
 connect();
+
+// -- Attention and engagement: hidden, focus, fullscreen, idle (web/static/attention.js) -------
+import { watchAttention } from "./attention.js";
+
+watchAttention(root, M);
