@@ -49,7 +49,7 @@ def learning_curves(results: dict[str, Any]) -> str:
         ax.fill_between(episodes, low, high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("episode")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylabel("mean episodic return")
+    ax.set_ylabel("return per episode (mean over runs)")
     ax.set_title(f"Learning curves, {results['confidence_level']:.0%} confidence")
     if ax.lines:
         ax.legend()
@@ -71,8 +71,8 @@ def interactions(results: dict[str, Any]) -> str:
             )
     ax.set_xlabel("episode")
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
-    ax.set_ylabel("interactions per episode")
-    ax.set_title("Average number of interactions")
+    ax.set_ylabel("interactions per episode (mean over runs)")
+    ax.set_title("Interactions per episode")
     if ax.lines:
         ax.legend(fontsize="small")
     return svg(figure)
@@ -95,12 +95,12 @@ def evaluations(results: dict[str, Any]) -> str:
             xs = [k + i * width for k in range(len(values))]
             ax.bar(xs, [v.count(x) / len(v) for x in values], width=width, label=name)
         ax.set_xticks([k + 0.4 - width / 2 for k in range(len(values))], [f"{x:g}" for x in values])
-        ax.set_xlabel("evaluation return")
+        ax.set_xlabel("return per evaluation episode")
         ax.set_ylabel("share of episodes")
         ax.legend()
     elif named:
         ax.boxplot([v for _, v in named], tick_labels=[n for n, _ in named])
-        ax.set_ylabel("evaluation return")
+        ax.set_ylabel("return per evaluation episode")
     ax.set_title("Final behaviour of the learned models")
     return svg(figure)
 

@@ -80,6 +80,7 @@ def condition_results(
         "runs_filled": sum(1 for r in records if curves[r.run_id] and len(r.returns) < episodes),
         "runs_left_out": [r.run_id for r in records if curves[r.run_id] is None],
         "curve": asdict(confidence_band(used, level)),
+        # The mean over every counted episode of every run, not a run's sum (``METRICS``).
         "mean_training_return": mean_or_none([x for r in records for x in r.returns]),
         "interactions_per_episode": interaction_means(records),
         "mean_interactions_per_episode": mean_or_none(
@@ -98,6 +99,16 @@ def condition_results(
             "returns": [r.evaluation for r in evaluated],
         },
     }
+
+
+METRICS: dict[str, str] = {
+    "training_return": "return per run (sum over its episodes)",
+    "interactions": "interactions per run (sum over its episodes)",
+    "evaluation_return": "evaluation return per run (mean over its evaluation episodes)",
+}
+"""What each measure of the tests between conditions is, as the results page names it: one
+number per run (its sum; the evaluation's mean), unlike the conditions' means per episode
+(``mean_training_return``, ``mean_interactions_per_episode``)."""
 
 
 def test_dict(test: Any, alpha: float) -> dict[str, Any]:
@@ -143,7 +154,15 @@ def between_conditions(
             ("evaluation_return", evaluations),
         ):
             test = paired_wilcoxon([float(x) for x, _ in values], [float(y) for _, y in values])
-            tests.append({"a": a.name, "b": b.name, "metric": metric, **test_dict(test, alpha)})
+            tests.append(
+                {
+                    "a": a.name,
+                    "b": b.name,
+                    "metric": metric,
+                    "label": METRICS[metric],
+                    **test_dict(test, alpha),
+                }
+            )
     return tests
 
 

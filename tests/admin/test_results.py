@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from scipy import stats
@@ -308,3 +310,44 @@ def test_charts_are_the_same_bytes_with_integer_episodes_and_conditions_told_apa
     # The two coinciding curves: one solid with circles, one dashed with squares.
     assert "stroke-dasharray" in curves
     assert len(set(re.findall(r'<path id="(m[0-9a-f]+)"', curves))) >= 2  # two marker shapes
+
+
+def test_the_page_names_a_mean_per_episode_and_a_sum_per_run_apart(app, seeded):
+    db = app.state.db
+    returns, interactions = run_returns(db, "Advice"), run_interactions(db, "Advice")
+    per_episode = float(np.mean([x for v in returns.values() for x in v]))
+    per_run = float(np.mean([sum(v) for v in returns.values()]))
+    interactions_per_episode = float(np.mean([x for v in interactions.values() for x in v]))
+    interactions_per_run = float(np.mean([sum(v) for v in interactions.values()]))
+    assert per_run == pytest.approx(EPISODES * per_episode) and per_run != per_episode
+
+    page = seeded.get("/admin/studies/results/results").text
+    header = re.search(r'<table id="conditions">.*?</thead>', page, flags=re.S).group(0)
+    assert "Mean return per episode" in header and "Mean interactions per episode" in header
+    assert "training return" not in page.lower()
+    advice = re.search(r"<tr><td>Advice</td>.*?</tr>", page, flags=re.S).group(0)
+    shown = re.search(r'mean-return-per-episode" data-value="([^"]+)">([^<]+)<', advice)
+    assert float(shown.group(1)) == pytest.approx(per_episode)
+    assert shown.group(2) == f"{per_episode:.1f}"
+    shown = re.search(r'mean-interactions-per-episode" data-value="([^"]+)">([^<]+)<', advice)
+    assert float(shown.group(1)) == pytest.approx(interactions_per_episode)
+
+    def between(metric: str) -> tuple[str, float, str]:
+        row = re.search(rf'data-metric="{metric}">.*?</tr>', page, flags=re.S).group(0)
+        label = re.search(r'<td class="metric">([^<]+)</td>', row).group(1)
+        mean_a = re.search(r'mean-a" data-value="([^"]+)">([^<]+)<', row)
+        return label, float(mean_a.group(1)), mean_a.group(2)
+
+    label, value, text_shown = between("training_return")
+    assert label == "return per run (sum over its episodes)"
+    assert value == pytest.approx(per_run) and text_shown == f"{per_run:.1f}"
+    label, value, _ = between("interactions")
+    assert label == "interactions per run (sum over its episodes)"
+    assert value == pytest.approx(interactions_per_run)
+
+
+def test_the_charts_axes_say_what_they_average(seeded):
+    curves = seeded.get("/admin/studies/results/charts/curves.svg").text
+    assert "return per episode (mean over runs)" in curves
+    counts = seeded.get("/admin/studies/results/charts/interactions.svg").text
+    assert "interactions per episode (mean over runs)" in counts
