@@ -25,6 +25,7 @@ from server.db.models import (
     Step,
     Study,
     TrainingRun,
+    UTCDateTime,
 )
 from server.evaluation.queue import FIRST_SEED
 
@@ -35,16 +36,44 @@ FORMULA_STARTS = ("=", "+", "-", "@", "\t", "\r")
 """What makes a spreadsheet read a CSV cell as a formula (OWASP's "CSV injection")."""
 
 
+TIME_SUFFIX = "_unix"
+"""Every point in time of the export is seconds since the Unix epoch (UTC), a float at full
+precision, in a column named ``<column>_unix``: the database's wall-clock datetimes
+(``created_at``, ``started_at``, ...) converted, its epoch floats (``t_sent``, ``t_server``, ...)
+as stored. One convention for every table, and sub-millisecond differences stay exact enough
+for latency analysis (a double holds today's epoch seconds to a fraction of a microsecond)."""
+
+
 def columns(model: Any) -> list[Any]:
     """The model's columns, secrets left out."""
     return [c for c in model.__table__.columns if c.name not in SECRET]
 
 
+def is_time(column: Any) -> bool:
+    """Whether ``column`` holds a point in time: a datetime, or epoch seconds named ``t_...``."""
+    return isinstance(column.type, UTCDateTime) or column.name.startswith("t_")
+
+
+def exported_name(column: Any) -> str:
+    """A column's name in the export: a point in time carries ``TIME_SUFFIX``."""
+    return column.name + TIME_SUFFIX if is_time(column) else column.name
+
+
+def unix_seconds(value: Any) -> Any:
+    """A time as seconds since the Unix epoch; any other value as it is."""
+    return value.timestamp() if isinstance(value, datetime) else value
+
+
 def rows(session: Session, model: Any, query: Callable[[Select[Any]], Select[Any]]) -> list[Row]:
-    """Every row of ``model`` that ``query`` keeps, as plain values, ordered by id."""
+    """Every row of ``model`` that ``query`` keeps, as plain values, ordered by id; times in
+    Unix seconds under their ``_unix`` names (``TIME_SUFFIX``)."""
     cols = columns(model)
+    names = [exported_name(c) for c in cols]
     statement = query(select(*cols)).order_by(model.__table__.c.id)
-    return [dict(zip([c.name for c in cols], r, strict=True)) for r in session.execute(statement)]
+    return [
+        {name: unix_seconds(value) for name, value in zip(names, r, strict=True)}
+        for r in session.execute(statement)
+    ]
 
 
 ANSWER_COLUMNS = [
@@ -109,7 +138,7 @@ TABLE_MODELS: dict[str, Any] = {
 def table_columns(name: str, table: list[Row]) -> list[str]:
     """The header of table ``name``: known even when the table has no row."""
     if name in TABLE_MODELS:
-        return [c.name for c in columns(TABLE_MODELS[name])]
+        return [exported_name(c) for c in columns(TABLE_MODELS[name])]
     if name == "questionnaire_answers":
         return ANSWER_COLUMNS
     if name == "evaluation_episodes":
@@ -151,8 +180,8 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
 
 
 def plain(value: Any) -> Any:
-    """A value as JSON can hold it: datetimes in ISO 8601."""
-    return value.isoformat() if isinstance(value, datetime) else value
+    """A value as JSON can hold it: datetimes in Unix seconds, as every time of the export."""
+    return unix_seconds(value)
 
 
 def inert(text: str) -> str:
@@ -191,9 +220,44 @@ def to_json(table: list[Row]) -> str:
     return json.dumps([{k: plain(v) for k, v in r.items()} for r in table], indent=1)
 
 
+def time_columns(name: str) -> list[str]:
+    """The exported names of table ``name``'s points in time (none for the derived tables)."""
+    model = TABLE_MODELS.get(name)
+    return [] if model is None else [exported_name(c) for c in columns(model) if is_time(c)]
+
+
+def export_readme(tables: dict[str, list[Row]]) -> str:
+    """The export's README.md: its files and its one convention for times."""
+    lines = [
+        "# A Coachable study's data",
+        "",
+        "Every table is here twice with the same rows and columns: `<table>.csv` (RFC 4180,",
+        "lists and objects as JSON, a `'` before text that would start a spreadsheet formula)",
+        "and `<table>.json` (an array of objects, text as it was).",
+        "",
+        "## Times",
+        "",
+        "Every point in time, in every table, is seconds since the Unix epoch",
+        "(1970-01-01 00:00:00 UTC) as a decimal number at full precision (microseconds and",
+        f"finer), in a column whose name ends in `{TIME_SUFFIX}`. Subtract two of them for a",
+        "latency. `t_browser_unix` and `t_shown_browser_unix` are on the participant's browser",
+        "clock, every other time on the server's; `clock_offset` (browser minus server,",
+        "seconds) maps one onto the other. Columns without the suffix are no points in time:",
+        "durations (`_s` seconds, `_ms` milliseconds), `rtt_min` and `clock_offset` (seconds).",
+        "",
+        "| table | its times |",
+        "| --- | --- |",
+    ]
+    for name in tables:
+        times = time_columns(name)
+        lines.append(f"| `{name}` | {', '.join(f'`{t}`' for t in times) or '–'} |")
+    return "\n".join(lines) + "\n"
+
+
 def export_files(tables: dict[str, list[Row]]) -> dict[str, str]:
-    """File name → text: ``<table>.csv`` and ``<table>.json`` for every table."""
-    files = {}
+    """File name → text: ``<table>.csv`` and ``<table>.json`` for every table, and the
+    README.md that says how times are written."""
+    files = {"README.md": export_readme(tables)}
     for name, table in tables.items():
         files[f"{name}.csv"] = to_csv(table, table_columns(name, table))
         files[f"{name}.json"] = to_json(table)

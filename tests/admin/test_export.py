@@ -5,11 +5,13 @@ from __future__ import annotations
 import csv
 import io
 import json
+import re
 import zipfile
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
-from sqlalchemy import select, text
+from sqlalchemy import DateTime, select, text
 
 from agents.episode import Episode as Play
 from agents.episode import run_episode
@@ -18,8 +20,17 @@ from coachable.cli import main
 from envs import make_env
 from envs.teachers import make_oracle
 from envs.teachers.oracle_teacher import make_teacher
-from server.db.models import Condition, Episode, Participant, Step, Study, TrainingRun
+from server.db.models import (
+    Condition,
+    Episode,
+    Participant,
+    Step,
+    Study,
+    TrainingRun,
+    UTCDateTime,
+)
 from server.export.minari import dataset_ids, minari_format, name_part
+from server.export.tables import TABLE_MODELS
 from server.participants.service import token_hash
 from server.studies.service import get_study
 from tests.admin.conftest import make_app
@@ -304,3 +315,54 @@ def test_dataset_ids_follow_minari_naming(app):
     from minari.dataset.minari_dataset import parse_dataset_id
 
     assert parse_dataset_id(ids[0]) == ("coachable", "ids-1-tamer-ab", 0)
+
+
+ISO_DATE = re.compile(r"\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}")
+"""What an ISO 8601 time looks like, which no cell of the export may hold."""
+
+
+def test_every_time_of_every_table_is_unix_seconds_under_a_unix_name(app, admin_client):
+    seed_study(app.state.db)
+    archive = zipfile.ZipFile(
+        io.BytesIO(admin_client.get("/admin/studies/results/export.zip").content)
+    )
+    readme = archive.read("results/README.md").decode()
+    assert "seconds since the Unix epoch" in readme and "`_unix`" in readme
+    now = datetime.now(UTC).timestamp()
+    checked: dict[str, int] = {}
+    for name, model in TABLE_MODELS.items():
+        times = {
+            c.name
+            for c in model.__table__.columns
+            if isinstance(c.type, DateTime | UTCDateTime) or c.name.startswith("t_")
+        }
+        table = json.loads(archive.read(f"results/{name}.json"))
+        with archive.open(f"results/{name}.csv") as f:
+            reader = csv.DictReader(io.TextIOWrapper(f, "utf-8"))
+            header, csv_rows = list(reader.fieldnames or []), list(reader)
+        assert not times & set(header), f"{name}: a time under its database name"
+        assert {t + "_unix" for t in times} <= set(header), name
+        assert {h for h in header if h.endswith("_unix")} == {t + "_unix" for t in times}, name
+        for row, csv_row in zip(table, csv_rows, strict=True):
+            for column in (t + "_unix" for t in times):
+                value = row[column]
+                if value is None:
+                    assert csv_row[column] == ""
+                    continue
+                assert isinstance(value, float), (name, column, value)
+                if not column.startswith("t_"):  # a wall-clock time of the seed: today
+                    assert 1.5e9 < value < now + 86_400, (name, column, value)
+                assert float(csv_row[column]) == value, "the CSV keeps every digit"
+                checked[name] = checked.get(name, 0) + 1
+            for cell in csv_row.values():
+                assert not ISO_DATE.match(cell), (name, cell)
+    assert {"studies", "participants", "runs", "steps", "interactions"} <= set(checked)
+
+    # Sub-millisecond precision: the database's values exactly, a run's microseconds too.
+    db = app.state.db
+    run = db.call(lambda s: s.scalars(select(TrainingRun).order_by(TrainingRun.id)).first())
+    step = db.call(lambda s: s.scalars(select(Step).order_by(Step.id)).first())
+    runs = json.loads(archive.read("results/runs.json"))
+    steps = json.loads(archive.read("results/steps.json"))
+    assert runs[0]["started_at_unix"] == run.started_at.timestamp()
+    assert steps[0]["t_sent_unix"] == step.t_sent
