@@ -28,7 +28,7 @@ _PLAIN = Environment(autoescape=select_autoescape(default=True)).from_string(
 {% for study in studies %}
 <section>
   <h2><a href="{{ study.link }}">{{ study.name }}</a></h2>
-  <p>{{ study.description }}</p>
+  {% set d = study.description %}<p>{{ d if d is string else d.values()|first }}</p>
   <ul>
   {% for c in study.conditions %}
     <li>{{ c.name }}: {{ c.env }}, {{ c.algorithm }}, {{ c.interaction }};

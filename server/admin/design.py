@@ -84,7 +84,8 @@ def spec_of_study(study: Study) -> StudySpec:
     return StudySpec(
         slug=study.slug,
         name=study.name,
-        description=study.description,
+        title=study.title,
+        description=study.description_texts or study.description,
         languages=study.languages,
         condition_order=study.condition_order,
         is_open=study.is_open,

@@ -95,7 +95,13 @@ class Study(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     slug: Mapped[str] = mapped_column(String(64), unique=True)
     name: Mapped[str] = mapped_column(String(200))
+    """The researcher's name of the study; participants see ``title``."""
+    title: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    """The participants' title per language; None: the catalog's neutral ``app.study_title``."""
     description: Mapped[str] = mapped_column(Text, default="")
+    """The researcher's note on the study (a study file's plain-string ``description``)."""
+    description_texts: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    """The participants' description per language (a study file's ``description`` table)."""
     languages: Mapped[list[Any]] = mapped_column(default=lambda: ["en", "de"])
     condition_order: Mapped[str] = mapped_column(String(16), default="random")
     """``random`` per participant, ``latin`` (balanced Latin square) or ``fixed``."""

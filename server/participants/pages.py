@@ -90,17 +90,29 @@ def paragraphs(message: str) -> list[str]:
     return [p.strip() for p in message.split("\n\n") if p.strip()]
 
 
+def study_title(study: Study | None, lang: str) -> str:
+    """The study's title as participants see it in ``lang`` (the study file's ``title``), or
+    "" for the catalog's neutral one; never the researcher's name, which may name conditions."""
+    return (study.title or {}).get(lang, "") if study is not None else ""
+
+
 @dataclass
 class View:
-    """What every template needs: the language, the message function, the study."""
+    """What every template needs: the language, the message function, the study's title."""
 
     lang: str
     slug: str
-    study_name: str
+    study_title: str
+    """The study's own title in ``lang``; "": the neutral ``app.study_title``."""
 
     def t(self, key: str, **kwargs: Any) -> str:
         """The message ``key`` in the page's language."""
         return default_catalog().t(self.lang, key, **kwargs)
+
+    @property
+    def heading(self) -> str:
+        """The title every page's header and tab show."""
+        return self.study_title or self.t("app.study_title")
 
     def render(self, template: str, status: int = 200, **context: Any) -> HTMLResponse:
         """The template filled in with the view and ``context``."""
@@ -353,7 +365,7 @@ def _redirect(slug: str) -> RedirectResponse:
 
 def unavailable(visit: Visit, slug: str, code: str) -> HTMLResponse:
     """The page of a link that takes no one: ``unknown_study``, ``study_closed``, ``study_full``."""
-    view = View(visit.lang, slug, visit.study.name if visit.study is not None else "")
+    view = View(visit.lang, slug, study_title(visit.study, visit.lang))
     return view.render(
         "error.html",
         status=UNAVAILABLE_STATUS[code],
@@ -398,7 +410,7 @@ async def study_link(slug: str, request: Request, db: DbDep) -> Response:
             return unavailable(visit, slug, "study_full")
         query = link_query(link_parameters(study, request.query_params))
         return language_page(visit, slug, request.query_params.get("pid"), query=query)
-    view = View(visit.lang, slug, study.name)
+    view = View(visit.lang, slug, study_title(study, visit.lang))
     token = request.cookies.get(token_cookie(slug), "")
     answers, errors = refused_submission(request, slug, participant.progress)
     response = render_page(
@@ -424,8 +436,16 @@ def language_page(
         }
         for code in visit.study.languages
     ]
-    view = View(visit.lang, slug, visit.study.name)
-    return view.render("language.html", choices=choices, pid=pid or "", error=error, query=query)
+    view = View(visit.lang, slug, study_title(visit.study, visit.lang))
+    description = (visit.study.description_texts or {}).get(visit.lang, "")
+    return view.render(
+        "language.html",
+        choices=choices,
+        pid=pid or "",
+        error=error,
+        query=query,
+        description=description,
+    )
 
 
 def render_page(
@@ -660,7 +680,7 @@ async def submit(slug: str, index: int, request: Request, db: DbDep) -> Response
     study, participant = visit.study, visit.participant
     if study is None or participant is None or index != participant.progress:
         return _redirect(slug)
-    view = View(visit.lang, slug, study.name)
+    view = View(visit.lang, slug, study_title(study, visit.lang))
     page = current_page(participant)
     body = await request.body()
     form = page_form(study, participant, page)

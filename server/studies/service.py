@@ -20,7 +20,6 @@ def create_study(session: Session, spec: StudySpec) -> Study:
     study = Study(
         slug=spec.slug,
         name=spec.name,
-        description=spec.description,
         languages=list(spec.languages),
         condition_order=spec.condition_order,
         is_open=spec.is_open,
@@ -34,8 +33,13 @@ def create_study(session: Session, spec: StudySpec) -> Study:
 
 
 def study_options(spec: StudySpec) -> dict[str, Any]:
-    """The study's columns beyond name, languages and order: texts, forms, cap, evaluation."""
+    """The study's columns beyond name, languages and order: titles, texts, forms, cap,
+    evaluation."""
+    texts = spec.description if isinstance(spec.description, dict) else None
     return {
+        "title": spec.title,
+        "description": "" if texts is not None else spec.description,
+        "description_texts": texts,
         "participant_cap": spec.participant_cap,
         "consent": spec.consent,
         "questionnaires": {
@@ -120,7 +124,8 @@ def describe_study(study: Study, base_url: str) -> dict[str, Any]:
     return {
         "slug": study.slug,
         "name": study.name,
-        "description": study.description,
+        "title": study.title,
+        "description": study_description(study),
         "languages": study.languages,
         "condition_order": study.condition_order,
         "open": study.is_open,
@@ -135,6 +140,11 @@ def describe_study(study: Study, base_url: str) -> dict[str, Any]:
         "link": study_link(study, base_url),
         "conditions": [describe_condition(c) for c in study.conditions],
     }
+
+
+def study_description(study: Study) -> str | dict[str, str]:
+    """The study file's ``description``: per language, or the researcher's plain note."""
+    return study.description_texts or study.description
 
 
 def study_link(study: Study, base_url: str) -> str:

@@ -126,7 +126,15 @@ class StudySpec(BaseModel):
 
     slug: Annotated[str, Field(pattern=r"^[a-z0-9][a-z0-9-]{0,63}$")]
     name: Annotated[str, Field(min_length=1, max_length=200)]
-    description: str = ""
+    """The researcher's name for the study (dashboard, results, export); participants never
+    see it: their pages show ``title``."""
+    title: Text | None = None
+    """The study's title as participants see it, per language (``{ en = "…", de = "…" }``);
+    None: the neutral "A study on teaching a computer" in the participant's language."""
+    description: str | Text = ""
+    """A plain string: the researcher's note on the study, shown in the dashboard only. Per
+    language (``{ en = "…", de = "…" }``): what participants read under the title on the
+    study link's first page."""
     languages: Annotated[list[Literal["en", "de"]], Field(min_length=1)] = ["en", "de"]
     condition_order: Literal["random", "latin", "fixed"] = "random"
     is_open: bool = True
@@ -161,10 +169,13 @@ class StudySpec(BaseModel):
 
     @model_validator(mode="after")
     def _check_texts(self) -> StudySpec:
-        if self.consent is not None:
-            missing = sorted(set(self.languages) - self.consent.keys())
+        texts = {"consent": self.consent, "title": self.title}
+        if isinstance(self.description, dict):
+            texts["description"] = self.description
+        for field, text in texts.items():
+            missing = sorted(set(self.languages) - text.keys()) if text is not None else []
             if missing:
-                raise ValueError(f"consent: no text in {', '.join(missing)}")
+                raise ValueError(f"{field}: no text in {', '.join(missing)}")
         if "final" in self.questionnaires and len(self.conditions) < 2:
             # The final form compares the conditions; a study of one never shows it.
             raise ValueError(

@@ -164,6 +164,8 @@ def test_study_options_are_stored_and_round_trip(app):
         ("participant_cap = 0", "participant_cap: Input should be greater than or equal to 1"),
         ('redirect_url = "ftp://x"', "redirect_url: String should match pattern"),
         ('consent = { en = "Only English." }', "consent: no text in de"),
+        ('title = { en = "Only English." }', "title: no text in de"),
+        ('title = { en = "A car", de = "" }', "title.de: String should have at least 1"),
         ('questionnaires = { final = "final_chess" }', "questionnaires.final: no form template"),
         ('questionnaires = { exit = "impression" }', "questionnaires.exit"),
         ('evaluation = { model = "policy" }', "evaluation.model: Input should be 'q' or 'fused'"),
@@ -176,3 +178,52 @@ def test_study_option_typos_name_the_field(change, message):
     with pytest.raises(SpecError) as err:
         spec_from_toml(text)
     assert any(m.startswith(message) for m in err.value.messages), err.value.messages
+
+
+TITLES = """
+title = { en = "Teaching a car to climb a hill", de = "Einem Auto das Bergauffahren beibringen" }
+description = { en = "Help a small car reach a flag.", de = "Helfen Sie einem Auto zur Fahne." }
+"""
+
+
+def test_titles_and_descriptions_per_language_round_trip_through_the_dashboard(app, admin_client):
+    text = templates()["mountain-car-2"].replace(
+        'description = "Teach a car', 'note = "Teach a car', 1
+    )
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("note = ")) + "\n"
+    text = text.replace('condition_order = "random"', 'condition_order = "random"' + TITLES, 1)
+    created = admin_client.post(
+        "/admin/studies", data={"toml": text, "csrf_token": admin_client.csrf}
+    )
+    assert created.status_code == 200, created.text
+    study = app.state.db.call(get_study, "mountain-car-2")
+    assert study.title == {
+        "en": "Teaching a car to climb a hill",
+        "de": "Einem Auto das Bergauffahren beibringen",
+    }
+    assert study.description_texts["de"] == "Helfen Sie einem Auto zur Fahne."
+    assert study.name == "Mountain Car (2): advice or feedback"
+    downloaded = spec_from_toml(admin_client.get("/admin/studies/mountain-car-2/study.toml").text)
+    assert downloaded.title == study.title and downloaded.description == study.description_texts
+    assert (
+        "Einem Auto das Bergauffahren beibringen"
+        in admin_client.get("/admin/studies/mountain-car-2").text
+    )
+    # Saved back as the dashboard shows it, the titles stay; a plain note stays a note.
+    noted = spec_to_toml(downloaded).replace(
+        'description = { en = "Help a small car reach a flag.", '
+        'de = "Helfen Sie einem Auto zur Fahne." }',
+        'description = "Our own note"',
+    )
+    saved = admin_client.post(
+        "/admin/studies/mountain-car-2/edit",
+        data={"toml": noted, "csrf_token": admin_client.csrf},
+        follow_redirects=False,
+    )
+    assert saved.status_code == 303
+    study = app.state.db.call(get_study, "mountain-car-2")
+    assert study.title["de"] == "Einem Auto das Bergauffahren beibringen"
+    assert (study.description, study.description_texts) == ("Our own note", None)
+    with pytest.raises(SpecError) as err:
+        spec_from_toml(noted.replace('"Our own note"', '{ de = "Nur Deutsch." }'))
+    assert err.value.messages == ["description: no text in en"]
