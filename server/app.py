@@ -75,7 +75,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         hub = app.state.hub = LiveHub(settings, db, pool, writer, app.state.clock, evaluations.wake)
         # The heartbeat that shows this process's live sessions to the others on the database.
         presence = app.state.presence = Presence.of(
-            settings, db, app.state.clock.now, lambda: local_figures(hub)
+            settings, db, app.state.clock.now, lambda: local_figures(hub), lambda: hub.sessions
         )
         await presence.start()
         freeze_heap()

@@ -212,8 +212,10 @@ def monitored(
     remote = []
     others = [] if me is None else sessions_elsewhere(session, me, fresh_since)
     for other in others:
-        if other.participant_id in here:
-            continue  # moved here; or two old processes, the newest figures first
+        if other.participant_id in here or not other.figures:
+            # Moved here, or two old processes (the newest figures first); or a process that
+            # was alone at its last heartbeat and published only whom it holds.
+            continue
         here.add(other.participant_id)
         row = {**other.figures, "process": other.process.public()}
         row["age_s"] = max(0.0, now - other.updated)

@@ -8,6 +8,10 @@ rows; a clean shutdown deletes them. A process whose heartbeat is older than
 ``presence_stale_s`` was killed or hangs: its rows are ignored, and purged after
 ``PURGE_AFTER`` stale periods by whichever process beats next.
 
+While no other process is live, nobody reads the figures: a process then publishes only which
+participants it holds (for the withdrawal's check), and the figures from the heartbeat after it
+first sees another process.
+
 The table logic is plain ``Session`` functions with the time as an argument; ``Presence`` runs
 them on the database thread (``Database.run``).
 """
@@ -21,7 +25,7 @@ import math
 import os
 import secrets
 import socket
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -144,6 +148,28 @@ def beat(
     return sessions_elsewhere(session, me.id, now - stale_after)
 
 
+def others_live(session: Session, me: str, fresh_since: float) -> bool:
+    """True when a process other than ``me`` beat at ``fresh_since`` or later."""
+    other = session.scalar(
+        select(LiveProcess.id)
+        .where(LiveProcess.id != me, LiveProcess.heartbeat >= fresh_since)
+        .limit(1)
+    )
+    return other is not None
+
+
+def beat_and_look(
+    session: Session,
+    me: ProcessInfo,
+    figures: dict[int, dict[str, Any]],
+    now: float,
+    stale_after: float,
+) -> tuple[list[RemoteSession], bool]:
+    """``beat``, and whether any other process is live (its figures are then worth writing)."""
+    seen = beat(session, me, figures, now, stale_after)
+    return seen, others_live(session, me.id, now - stale_after)
+
+
 def sessions_elsewhere(
     session: Session, me: str | None, fresh_since: float, participant_id: int | None = None
 ) -> list[RemoteSession]:
@@ -185,11 +211,16 @@ class Presence:
         clock: Callable[[], float],
         interval: float,
         stale_after: float,
+        holding: Callable[[], Iterable[int]] | None = None,
     ) -> None:
         self.db = db
         self.me = me
         self.figures = figures
         """The monitor's figures of this process's live sessions, by participant."""
+        self.holding = holding
+        """The participants whose sessions this process holds (None: those ``figures`` names)."""
+        self.others = False
+        """Whether another process was live at the last heartbeat."""
         self.clock = clock
         self.interval = interval
         self.stale_after = stale_after
@@ -204,15 +235,26 @@ class Presence:
         db: Database,
         clock: Callable[[], float],
         figures: Callable[[], dict[int, dict[str, Any]]],
+        holding: Callable[[], Iterable[int]] | None = None,
     ) -> Presence:
         """The presence of the process that runs with ``settings``."""
         me = this_process(settings, clock())
-        return cls(db, me, figures, clock, settings.presence_interval_s, settings.presence_stale_s)
+        interval, stale = settings.presence_interval_s, settings.presence_stale_s
+        return cls(db, me, figures, clock, interval, stale, holding)
+
+    def published(self) -> dict[int, dict[str, Any]]:
+        """What this heartbeat writes: the figures while another process may show them, else
+        only the participants held (computing every session's figures costs the event loop)."""
+        if self.others or self.holding is None:
+            return self.figures()
+        return {pid: {} for pid in self.holding()}
 
     async def beat_once(self) -> None:
         """Write one heartbeat and read the other processes' sessions."""
         now = self.clock()
-        seen = await self.db.run(beat, self.me, self.figures(), now, self.stale_after)
+        seen, self.others = await self.db.run(
+            beat_and_look, self.me, self.published(), now, self.stale_after
+        )
         elsewhere: dict[int, RemoteSession] = {}
         for remote in seen:  # newest first: a participant who moved is where they went last
             elsewhere.setdefault(remote.participant_id, remote)

@@ -3,6 +3,7 @@ what the dashboard makes of another process's rows (monitor, withdrawal, the rel
 
 from __future__ import annotations
 
+import asyncio
 import time
 
 from fastapi.testclient import TestClient
@@ -16,6 +17,7 @@ from server.db.engine import Database
 from server.db.models import LivePresence, LiveProcess, Participant
 from server.live.presence import (
     PURGE_AFTER,
+    Presence,
     ProcessInfo,
     beat,
     finite,
@@ -207,5 +209,40 @@ def test_the_withdraw_command_refuses_a_participant_a_live_process_trains(tmp_pa
         db.call(leave, A.id)
         assert main(["withdraw", "results", "RESU0001", "--db", database_arg(path)]) == 0
         assert db.call(lambda s: s.get(Participant, pid)) is None
+    finally:
+        db.close()
+
+
+def test_a_process_alone_publishes_whom_it_holds_and_its_figures_once_another_is_live(tmp_path):
+    db = Database(database_url(tmp_path / "p.db"))
+    computed = []
+    clock = [1000.0]
+
+    def local() -> dict:
+        computed.append(clock[0])
+        return {7: figures(7, 3)}
+
+    presence = Presence(db, A, local, lambda: clock[0], 1.0, STALE, holding=lambda: [7])
+
+    def published() -> dict:
+        return db.call(
+            lambda s: {p.participant_id: p.figures for p in s.scalars(select(LivePresence))}
+        )
+
+    try:
+        asyncio.run(presence.beat_once())
+        # Alone: the participant is published (the withdrawal's check sees it), no figures.
+        assert published() == {7: {}} and computed == []
+        assert [s.participant_id for s in db.call(sessions_elsewhere, B.id, 0.0)] == [7]
+        clock[0] = 1001.0
+        db.call(beat, B, {}, 1001.0, STALE)  # another process starts
+        asyncio.run(presence.beat_once())  # sees it: publishes the figures from the next beat
+        clock[0] = 1002.0
+        asyncio.run(presence.beat_once())
+        assert published() == {7: figures(7, 3)} and computed == [1002.0]
+        clock[0] = 1002.0 + STALE + 1  # B went silent: alone again after the next beat
+        asyncio.run(presence.beat_once())
+        asyncio.run(presence.beat_once())
+        assert published() == {7: {}}
     finally:
         db.close()
