@@ -79,6 +79,26 @@ def spec_from_toml(text: str) -> StudySpec:
     return spec_from_dict(data)
 
 
+def with_is_open(text: str, is_open: bool) -> str | None:
+    """The study file ``text`` with its ``is_open`` set as the study now is, the rest as written
+    (comments too); None when that cannot be done without changing anything else."""
+    lines = text.splitlines(keepends=True)
+    value = "true" if is_open else "false"
+    top = next((i for i, line in enumerate(lines) if line.lstrip().startswith("[")), len(lines))
+    for i, line in enumerate(lines[:top]):
+        if re.match(r"\s*is_open\s*=", line):
+            lines[i] = re.sub(r"=\s*(true|false)", f"= {value}", line, count=1)
+            break
+    else:
+        lines.insert(top, f"is_open = {value}\n")
+    changed = "".join(lines)
+    try:
+        before, after = spec_from_toml(text), spec_from_toml(changed)
+    except SpecError:
+        return None
+    return changed if before.model_copy(update={"is_open": is_open}) == after else None
+
+
 def spec_of_study(study: Study) -> StudySpec:
     """The spec a stored study was made from (the env defaults as they were filled in)."""
     return StudySpec(

@@ -33,6 +33,12 @@ router = APIRouter(tags=["admin"])
 TomlForm = Annotated[str, Form()]
 
 
+def as_written(toml: str) -> str:
+    """The study file's text as the researcher wrote it: a form sends a text area's line ends
+    as CRLF whatever they were."""
+    return toml.replace("\r\n", "\n")
+
+
 def back_to(slug: str) -> Response:
     """Redirect to a study's design page."""
     return RedirectResponse(f"/admin/studies/{slug}", status_code=303)
@@ -53,11 +59,14 @@ async def new_study(admin: CurrentAdmin, template: str = "mountain-car-2") -> Re
 
 
 @router.post("/admin/studies", include_in_schema=False)
-async def create(admin: CurrentAdmin, db: DbDep, toml: TomlForm) -> Response:
-    """Create a study from TOML; the form comes back with messages naming each bad field."""
+async def create(
+    admin: CurrentAdmin, db: DbDep, toml: TomlForm, template: Annotated[str, Form()] = ""
+) -> Response:
+    """Create a study from TOML, kept as written; the form comes back with messages naming each
+    bad field, the file and the chosen template as they were."""
     try:
         spec = spec_from_toml(toml)
-        await db.run(create_study, spec)
+        await db.run(create_study, spec, as_written(toml))
     except (SpecError, ValueError) as err:
         messages = err.messages if isinstance(err, SpecError) else [str(err)]
         return page(
@@ -65,7 +74,7 @@ async def create(admin: CurrentAdmin, db: DbDep, toml: TomlForm) -> Response:
             422,
             admin=admin,
             templates=list(templates()),
-            chosen="",
+            chosen=template,
             toml=toml,
             errors=messages,
         )
@@ -73,20 +82,26 @@ async def create(admin: CurrentAdmin, db: DbDep, toml: TomlForm) -> Response:
 
 
 def design_view(session: Session, slug: str, base_url: str) -> tuple[dict[str, Any], str, int]:
-    """What the design page shows: the study, its TOML file and how many participants joined."""
+    """What the design page shows: the study, its TOML file (as the researcher wrote it, else
+    generated from the study) and how many participants joined."""
     study = found(session, slug)
-    toml = spec_to_toml(spec_of_study(study))
+    toml = study.source_toml or spec_to_toml(spec_of_study(study))
     return describe_study(study, base_url), toml, joined_count(session, study)
 
 
 @router.get("/admin/studies/{slug}", include_in_schema=False)
-async def design(slug: str, admin: CurrentAdmin, db: DbDep, settings: SettingsDep) -> Response:
-    """One study: its conditions, its file, clone, open or close, edit while nobody joined."""
+async def design(
+    slug: str, admin: CurrentAdmin, db: DbDep, settings: SettingsDep, saved: bool = False
+) -> Response:
+    """One study: its conditions, its file, clone, open or close, edit while nobody joined;
+    ``saved`` after the file was saved."""
     try:
         study, toml, joined = await db.run(design_view, slug, settings.base_url)
     except LookupError as err:
         raise HTTPException(404, str(err)) from None
-    return page("study.html", admin=admin, s=study, toml=toml, joined=joined, errors=[])
+    return page(
+        "study.html", admin=admin, s=study, toml=toml, joined=joined, errors=[], saved=saved
+    )
 
 
 @router.get("/admin/studies/{slug}/study.toml", include_in_schema=False)
@@ -107,10 +122,11 @@ async def download(slug: str, admin: CurrentAdmin, db: DbDep, settings: Settings
 async def edit(
     slug: str, admin: CurrentAdmin, db: DbDep, settings: SettingsDep, toml: TomlForm
 ) -> Response:
-    """Replace the study by the edited file (only while no participant has joined)."""
+    """Replace the study by the edited file, kept as written (only while no participant has
+    joined)."""
     try:
         spec = spec_from_toml(toml)
-        await db.run(replace_study, slug, spec)
+        await db.run(replace_study, slug, spec, as_written(toml))
     except LookupError as err:
         raise HTTPException(404, str(err)) from None
     except (SpecError, ValueError) as err:
@@ -119,7 +135,7 @@ async def edit(
         return page(
             "study.html", 422, admin=admin, s=study, toml=toml, joined=joined, errors=messages
         )
-    return back_to(spec.slug)
+    return RedirectResponse(f"/admin/studies/{spec.slug}?saved=true", status_code=303)
 
 
 @router.post("/admin/studies/{slug}/clone", include_in_schema=False)

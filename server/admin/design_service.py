@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from sqlalchemy.orm import Session
 
-from server.admin.design import spec_of_study
+from server.admin.design import spec_of_study, with_is_open
 from server.db.models import Study
 from server.participants.service import joined_count
 from server.studies.service import create_study, get_study
@@ -19,8 +19,9 @@ def found(session: Session, slug: str) -> Study:
     return study
 
 
-def replace_study(session: Session, slug: str, spec: StudySpec) -> Study:
-    """Edit a study nobody has joined yet; ValueError once participants have data in it."""
+def replace_study(session: Session, slug: str, spec: StudySpec, source: str | None = None) -> Study:
+    """Edit a study nobody has joined yet, ``source`` the file's text as written; ValueError
+    once participants have data in it."""
     study = found(session, slug)
     if joined_count(session, study):
         raise ValueError(
@@ -28,7 +29,7 @@ def replace_study(session: Session, slug: str, spec: StudySpec) -> Study:
         )
     session.delete(study)
     session.flush()
-    return create_study(session, spec)
+    return create_study(session, spec, source)
 
 
 def clone_study(session: Session, slug: str, new_slug: str, new_name: str | None) -> Study:
@@ -40,5 +41,8 @@ def clone_study(session: Session, slug: str, new_slug: str, new_name: str | None
 
 
 def set_open(session: Session, slug: str, is_open: bool) -> None:
-    """Open the study to new participants or close it."""
-    found(session, slug).is_open = is_open
+    """Open the study to new participants or close it; its file as written says so too."""
+    study = found(session, slug)
+    study.is_open = is_open
+    if study.source_toml is not None:
+        study.source_toml = with_is_open(study.source_toml, is_open)

@@ -102,6 +102,10 @@ class Study(Base):
     """The researcher's note on the study (a study file's plain-string ``description``)."""
     description_texts: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
     """The participants' description per language (a study file's ``description`` table)."""
+    source_toml: Mapped[str | None] = mapped_column(Text, nullable=True)
+    """The study file as the researcher wrote it, comments and layout included, which the
+    dashboard shows and downloads; None: made otherwise (a clone, the demo), shown as
+    generated from the columns."""
     languages: Mapped[list[Any]] = mapped_column(default=lambda: ["en", "de"])
     condition_order: Mapped[str] = mapped_column(String(16), default="random")
     """``random`` per participant, ``latin`` (balanced Latin square) or ``fixed``."""

@@ -13,8 +13,9 @@ from server.studies.demo import DEMO_STUDY
 from server.studies.spec import KINDS, StudySpec
 
 
-def create_study(session: Session, spec: StudySpec) -> Study:
-    """Store a validated study with its conditions; ValueError if the slug is taken."""
+def create_study(session: Session, spec: StudySpec, source: str | None = None) -> Study:
+    """Store a validated study with its conditions, and ``source``, the study file's text it
+    was read from, to show as written; ValueError if the slug is taken."""
     if session.scalar(select(Study.id).where(Study.slug == spec.slug)) is not None:
         raise ValueError(f"slug: a study called {spec.slug!r} exists already")
     study = Study(
@@ -23,6 +24,7 @@ def create_study(session: Session, spec: StudySpec) -> Study:
         languages=list(spec.languages),
         condition_order=spec.condition_order,
         is_open=spec.is_open,
+        source_toml=source,
         **study_options(spec),
     )
     for position, condition in enumerate(spec.conditions):

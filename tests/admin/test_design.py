@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import html
+import re
+
 import pytest
 
 from server.admin.design import SpecError, spec_from_toml, spec_to_toml, templates
@@ -227,3 +230,78 @@ def test_titles_and_descriptions_per_language_round_trip_through_the_dashboard(a
     with pytest.raises(SpecError) as err:
         spec_from_toml(noted.replace('"Our own note"', '{ de = "Nur Deutsch." }'))
     assert err.value.messages == ["description: no text in en"]
+
+
+COMMENTED = """# Our pilot of 18 January: one condition, two short runs.
+slug = "commented"
+name = "Commented study"   # the researcher's name
+languages = ["en", "de"]
+condition_order = "fixed"
+is_open = false
+
+[[conditions]]
+# The advice condition of Mountain Car (2), shortened for the pilot.
+name = "Advice"
+env = "mountain_car"
+algorithm = "advice"
+interaction = "advice"
+runs = 2          # two tries
+episodes_per_run = 2
+"""
+
+
+def test_the_new_study_page_labels_its_fields_and_keeps_the_template_after_a_refusal(
+    admin_client,
+):
+    page = admin_client.get("/admin/studies/new?template=taxi-slow-fast").text
+    assert '<label for="template">Start from one of the thesis\'s user studies</label>' in page
+    assert '<select id="template" name="template">' in page
+    assert '<label for="toml">Study file (TOML)</label>' in page and 'id="toml"' in page
+    bad = templates()["taxi-slow-fast"].replace("runs = 1", "runs = -1", 1)
+    refused = admin_client.post(
+        "/admin/studies",
+        data={"toml": bad, "template": "taxi-slow-fast", "csrf_token": admin_client.csrf},
+    )
+    assert refused.status_code == 422 and "conditions[0].runs:" in refused.text
+    assert '<option value="taxi-slow-fast" selected>' in refused.text
+    assert refused.text.count(" selected>") == 1
+
+
+def test_a_saved_study_file_keeps_its_comments_as_written(app, admin_client):
+    created = admin_client.post(
+        "/admin/studies",
+        data={"toml": COMMENTED.replace("\n", "\r\n"), "csrf_token": admin_client.csrf},
+    )
+    assert created.status_code == 200
+    assert html.unescape(textarea(created.text)) == COMMENTED
+    assert '<label for="toml">Study file (TOML)</label>' in created.text
+    assert admin_client.get("/admin/studies/commented/study.toml").text == COMMENTED
+
+    edited = COMMENTED.replace("runs = 2          # two tries", "runs = 3          # three tries")
+    saved = admin_client.post(
+        "/admin/studies/commented/edit", data={"toml": edited, "csrf_token": admin_client.csrf}
+    )
+    assert saved.status_code == 200
+    assert "Saved. The study file is kept exactly as you wrote it, comments included." in saved.text
+    assert html.unescape(textarea(saved.text)) == edited
+    assert [c.runs for c in app.state.db.call(get_study, "commented").conditions] == [3]
+
+    # Opening the study changes its is_open line, and nothing else of the file.
+    admin_client.post(
+        "/admin/studies/commented/open", data={"is_open": "true", "csrf_token": admin_client.csrf}
+    )
+    assert admin_client.get("/admin/studies/commented/study.toml").text == edited.replace(
+        "is_open = false", "is_open = true"
+    )
+    # A clone has no file of its own: it is shown as generated from the study.
+    admin_client.post(
+        "/admin/studies/commented/clone",
+        data={"new_slug": "copied", "csrf_token": admin_client.csrf},
+    )
+    copy = admin_client.get("/admin/studies/copied/study.toml").text
+    assert "#" not in copy and spec_from_toml(copy).conditions[0].runs == 3
+
+
+def textarea(page: str) -> str:
+    """The study file in the page's text area."""
+    return re.search(r'<textarea id="toml"[^>]*>(.*?)</textarea>', page, re.S).group(1)

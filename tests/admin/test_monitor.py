@@ -405,6 +405,20 @@ def test_the_live_view_in_chromium_shows_the_participants_screen_and_presses(
         view = context.new_page()
         view.set_default_timeout(WAIT * 1000)
         view.goto(f"{server.url}/admin/live/{pid}")
+        # Where each badge of a press appears, against the frame's canvas, as it comes.
+        view.evaluate(
+            """() => {
+              window.badgeBoxes = [];
+              const canvas = document.getElementById("canvas");
+              new MutationObserver((changes) => {
+                for (const c of changes) for (const n of c.addedNodes) {
+                  const [b, f] = [n.getBoundingClientRect(), canvas.getBoundingClientRect()];
+                  window.badgeBoxes.push({ badge: [b.left, b.top, b.right, b.bottom],
+                                           canvas: [f.left, f.top, f.right, f.bottom] });
+                }
+              }).observe(document.getElementById("badges"), { childList: true });
+            }"""
+        )
         step = view.get_by_test_id("hud-step")
         step.filter(has_text=re.compile(r"^\d+$")).wait_for()
         first = int(step.inner_text())
@@ -418,6 +432,14 @@ def test_the_live_view_in_chromium_shows_the_participants_screen_and_presses(
         # The oracle's advice appears among the interactions, as the participant pressed it.
         view.locator("#events li").first.wait_for()
         assert "advice" in view.locator("#events li").first.inner_text()
+        # Its badge flashes beside the frame, never on it (where it hid the car's flag).
+        view.wait_for_function("() => window.badgeBoxes.length > 0")
+        for box in view.evaluate("() => window.badgeBoxes"):
+            left, top, right, bottom = box["badge"]
+            c_left, c_top, c_right, c_bottom = box["canvas"]
+            assert right > left and bottom > top, "the badge is shown"
+            overlaps = left < c_right and right > c_left and top < c_bottom and bottom > c_top
+            assert not overlaps, box
         assert not [m for m in page.messages if m["type"] == "error"]
     finally:
         context.close()

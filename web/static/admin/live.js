@@ -191,6 +191,7 @@ function interaction(m) {
   li.textContent = `episode ${m.episode}, step ${m.step}: ${text}${m.accepted ? "" : ` (refused: ${m.reason})`}`;
   $("events").prepend(li);
   if (!m.live) return; // pressed before the view opened: listed, not flashed
+  // Flashed in the row under the frame (watching.css), where it hides nothing the participant sees.
   const badge = document.createElement("span");
   badge.className = `badge ${m.accepted ? kind : "refused"}`;
   badge.dataset.testid = "badge";
