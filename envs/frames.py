@@ -44,28 +44,40 @@ def _deflate(data: bytes, level: int) -> bytes:
     return compressor.compress(data) + compressor.flush()
 
 
-def encode_indexed_png(index: np.ndarray, palette: bytes, level: int = 1) -> bytes:
-    """A palette PNG of an index image (H×W uint8) with ``palette`` (3·k bytes, k ≤ 256)."""
+def _rows(index: np.ndarray, palette: bytes) -> np.ndarray:
+    """The PNG rows of an index image (H×W uint8) with ``palette`` (3·k bytes, k ≤ 256)."""
     if index.ndim != 2 or index.dtype != np.uint8:
         raise ValueError(f"index image must be 2-D uint8, got {index.dtype} {index.shape}")
     n_colors = len(palette) // 3
     if len(palette) % 3 or not 1 <= n_colors <= 256:
         raise ValueError(f"palette must hold 1 to 256 RGB triples, got {len(palette)} bytes")
-    h, w = index.shape
     # Filter type 0 (none) on every row: a zero byte in front of each row. Eight bits per index
     # even for small palettes: packing 2 or 4 bits per pixel costs more time than zlib saves.
+    h, w = index.shape
     raw = np.zeros((h, w + 1), dtype=np.uint8)
     raw[:, 1:] = index
+    return raw
+
+
+def _palette_png(raw: np.ndarray, palette: bytes, idat: bytes) -> bytes:
+    """A palette PNG of ``raw`` rows whose zlib stream is ``idat``."""
+    h, w = raw.shape[0], raw.shape[1] - 1
     header = struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0)
     return b"".join(
         (
             PNG_SIGNATURE,
             _chunk(b"IHDR", header),
             _chunk(b"PLTE", bytes(palette)),
-            _chunk(b"IDAT", _deflate(raw.tobytes(), level)),
+            _chunk(b"IDAT", idat),
             _chunk(b"IEND", b""),
         )
     )
+
+
+def encode_indexed_png(index: np.ndarray, palette: bytes, level: int = 1) -> bytes:
+    """A palette PNG of an index image (H×W uint8) with ``palette`` (3·k bytes, k ≤ 256)."""
+    raw = _rows(index, palette)
+    return _palette_png(raw, palette, _deflate(raw.tobytes(), level))
 
 
 def encode_png(env: Any) -> bytes:
@@ -112,7 +124,6 @@ class FrameEncoder:
         self.level = level
         self.band_rows = band_rows
         self._raw: np.ndarray | None = None
-        self._palette = b""
         self._bands: list[bytes] = []
         self._checks: list[tuple[int, int]] = []
         """Each band's Adler-32 and length, combined into the stream's checksum."""
@@ -134,14 +145,8 @@ class FrameEncoder:
     def encode(self, index: np.ndarray, palette: bytes) -> bytes:
         """A palette PNG of an index image (H×W uint8) with ``palette``, as
         ``encode_indexed_png`` makes it but for the bands' boundaries."""
-        if index.ndim != 2 or index.dtype != np.uint8:
-            raise ValueError(f"index image must be 2-D uint8, got {index.dtype} {index.shape}")
-        n_colors = len(palette) // 3
-        if len(palette) % 3 or not 1 <= n_colors <= 256:
-            raise ValueError(f"palette must hold 1 to 256 RGB triples, got {len(palette)} bytes")
-        h, w = index.shape
-        raw = np.zeros((h, w + 1), dtype=np.uint8)
-        raw[:, 1:] = index
+        raw = _rows(index, palette)
+        h = raw.shape[0]
         n_bands = -(-h // self.band_rows)
         previous = self._raw
         if previous is None or previous.shape != raw.shape:
@@ -153,21 +158,13 @@ class FrameEncoder:
             changed[:h] = (previous != raw).any(axis=1)
             for band in np.flatnonzero(changed.reshape(n_bands, self.band_rows).any(axis=1)):
                 self._bands[band], self._checks[band] = self._deflate_band(raw, int(band))
-        self._raw, self._palette = raw, bytes(palette)
+        self._raw = raw
         check = 1  # the Adler-32 of nothing
         for band_check, length in self._checks:
             check = adler32_combine(check, band_check, length)
         adler = struct.pack(">I", check)
-        idat = b"".join((_ZLIB_HEADER, *self._bands, _FINAL_BLOCK, adler))
-        header = struct.pack(">IIBBBBB", w, h, 8, 3, 0, 0, 0)
-        return b"".join(
-            (
-                PNG_SIGNATURE,
-                _chunk(b"IHDR", header),
-                _chunk(b"PLTE", self._palette),
-                _chunk(b"IDAT", idat),
-                _chunk(b"IEND", b""),
-            )
+        return _palette_png(
+            raw, palette, b"".join((_ZLIB_HEADER, *self._bands, _FINAL_BLOCK, adler))
         )
 
 

@@ -9,13 +9,12 @@ rounding, whatever its estimate of the offset.
 
 from __future__ import annotations
 
-import asyncio
 import os
 import random
 
-from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
-from tests.server.conftest import add_study, fast_condition, join_training
-from tests.server.test_latency import MAX_REACT, MIN_REACT, credit_on, timeline
+from server.live.sim_client import Network
+from tests.server.conftest import add_study, fast_condition
+from tests.server.test_latency import MAX_REACT, MIN_REACT, credit_on, timeline, trained
 from tests.server.test_live import run_rows
 
 NETWORKS = [
@@ -42,46 +41,9 @@ def tamer(name: str, **fields):
     )
 
 
-def trained(
-    live_server,
-    slug: str,
-    networks: list[Network],
-    probability: float,
-    reaction=(MIN_REACT, MAX_REACT),
-):
-    """Each network's page trains the study's condition to its end; the pages and tokens."""
-    tokens = [join_training(live_server.url, slug) for _ in networks]
-
-    async def scenario():
-        pages = [
-            SimulatedPage(
-                live_server.ws_url,
-                token,
-                network,
-                OracleBehaviour(
-                    "mountain_car",
-                    ("feedback",),
-                    probability,
-                    reaction=reaction,
-                    seed=SEED + i,
-                ),
-                seed=SEED + i,
-            )
-            for i, (token, network) in enumerate(zip(tokens, networks, strict=True))
-        ]
-        for page in pages:
-            await page.open()
-        for page in pages:
-            await page.wait_type("training_end", timeout=120)
-            await page.close()
-        return pages
-
-    return asyncio.run(scenario()), tokens
-
-
 def test_credit_equals_the_pages_own_clock_with_skew_drift_and_jitter(live_server):
     add_study(live_server.db, "exact", tamer("TAMER", step_wait_ms=68, episodes_per_run=1))
-    pages, tokens = trained(live_server, "exact", NETWORKS, 0.5)
+    pages, tokens = trained(live_server, "exact", NETWORKS, 0.5, seed=SEED)
     exact = total = 0
     worst = 0.0
     for page, token in zip(pages, tokens, strict=True):
@@ -126,7 +88,7 @@ def test_feedback_pressed_on_the_last_step_and_arriving_after_the_end_is_credite
     )
     delay = 0.2
     networks = [Network(offset=3.0, delay=delay, jitter=0.01)]
-    (page,), (token,) = trained(live_server, "late", networks, 1.0, reaction=(0.0, 0.0))
+    (page,), (token,) = trained(live_server, "late", networks, 1.0, (0.0, 0.0), seed=SEED)
     runs, episodes, steps, events = run_rows(live_server.db, token)
     presses = {p.id: p for p in page.presses}
     late = 0

@@ -37,6 +37,46 @@ def distance(a: dict[int, float], b: dict[int, float]) -> float:
     return 0.5 * sum(abs(a.get(k, 0.0) - b.get(k, 0.0)) for k in set(a) | set(b))
 
 
+def trained(
+    live_server,
+    slug: str,
+    networks: list[Network],
+    probability: float,
+    reaction: tuple[float, float] = (MIN_REACT, MAX_REACT),
+    seed: int = 0,
+):
+    """Each network's page trains the study's condition to its end, pressing the oracle's
+    feedback on a painted frame with ``probability`` after a ``reaction`` delay; the pages
+    and their tokens."""
+    tokens = [join_training(live_server.url, slug) for _ in networks]
+
+    async def scenario():
+        pages = [
+            SimulatedPage(
+                live_server.ws_url,
+                token,
+                network,
+                OracleBehaviour(
+                    "mountain_car",
+                    ("feedback",),
+                    probability,
+                    reaction=reaction,
+                    seed=seed + i,
+                ),
+                seed=seed + i,
+            )
+            for i, (token, network) in enumerate(zip(tokens, networks, strict=True))
+        ]
+        for page in pages:
+            await page.open()
+        for page in pages:
+            await page.wait_type("training_end", timeout=120)
+            await page.close()
+        return pages
+
+    return asyncio.run(scenario()), tokens
+
+
 def test_corrected_credit_goes_to_the_steps_on_screen_at_the_key_press(live_server):
     tamer = fast_condition(
         name="TAMER",
@@ -54,29 +94,7 @@ def test_corrected_credit_goes_to_the_steps_on_screen_at_the_key_press(live_serv
         Network(offset=5.0, delay=0.05, jitter=0.01),
         Network(offset=-5.0, delay=0.2, jitter=0.02, drift_ppm=50.0),
     ]
-    tokens = [join_training(live_server.url, "latency") for _ in networks]
-
-    async def scenario():
-        pages = [
-            SimulatedPage(
-                live_server.ws_url,
-                token,
-                network,
-                OracleBehaviour(
-                    "mountain_car", ("feedback",), 0.5, reaction=(MIN_REACT, MAX_REACT), seed=i
-                ),
-                seed=i,
-            )
-            for i, (token, network) in enumerate(zip(tokens, networks, strict=True))
-        ]
-        for page in pages:
-            await page.open()
-        for page in pages:
-            await page.wait_type("training_end", timeout=90)
-            await page.close()
-        return pages
-
-    pages = asyncio.run(scenario())
+    pages, tokens = trained(live_server, "latency", networks, 0.5)
     corrected = by_receipt = total = 0
     for page, token in zip(pages, tokens, strict=True):
         runs, episodes, steps, events = run_rows(live_server.db, token)
