@@ -30,6 +30,7 @@ from server.live.hub import LiveHub
 from server.live.presence import Presence
 from server.live.workers import WorkerPool
 from server.live.writer import StepWriter
+from server.participants.check_routes import router as check_router
 from server.participants.routes import router as participants_router
 from server.security import SecurityMiddleware
 from server.settings import Settings
@@ -105,6 +106,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.revision = revision
     app.include_router(studies_router)
     app.include_router(participants_router)
+    app.include_router(check_router)
     app.include_router(admin_router)
 
     @app.get("/api/health", tags=["server"])

@@ -118,6 +118,7 @@ def spec_of_study(study: Study) -> StudySpec:
         screen_out_code=study.screen_out_code,
         screen_out_url=study.screen_out_url,
         fullscreen=study.fullscreen,
+        check={"enabled": True, **study.pre_check} if study.pre_check else {},
         evaluation={"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         conditions=[
             {
@@ -162,6 +163,8 @@ def spec_to_toml(spec: StudySpec) -> str:
     conditions = [c.model_dump() for c in spec.conditions]
     if not data.get("questionnaires"):
         data.pop("questionnaires", None)
+    if not spec.check.enabled:
+        data.pop("check", None)  # a study without the check reads as it did before it existed
     lines = [f"{k} = {toml_value(v)}" for k, v in data.items()]
     for condition in conditions:
         lines += ["", "[[conditions]]"]

@@ -125,6 +125,8 @@ class Study(Base):
     """Shown to a participant who is screened out (consent refused, a failed attention check)."""
     screen_out_url: Mapped[str | None] = mapped_column(Text, nullable=True)
     """Where a screened-out participant is sent; placeholders as in ``redirect_url``."""
+    pre_check: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    """The limits of the pre-session check (``CheckSpec`` without ``enabled``); None: none."""
     evaluation_episodes: Mapped[int] = mapped_column(Integer, default=100)
     """Episodes each run's learned model is evaluated for; 0: none."""
     evaluation_model: Mapped[str] = mapped_column(String(16), default="q")
@@ -208,6 +210,9 @@ class Participant(Base):
     """Why the participant was screened out (``consent_refused``, ``attention_check``,
     ``connection``); None: they were not."""
     screened_out_at: Mapped[datetime | None] = mapped_column(nullable=True)
+    pre_check: Mapped[dict[str, Any] | None] = mapped_column(nullable=True)
+    """The pre-session check (``server.participants.check.CheckRecord``): the limits applied,
+    set when they join, and the figures measured with the outcome; None: no check page."""
     pilot: Mapped[bool] = mapped_column(Boolean, default=False)
     """A simulated participant of a pilot (``coachable pilot``): shown as such in the monitor,
     left out of the results unless asked for, exported with this column, deletable at once."""

@@ -41,6 +41,7 @@ from server.forms.schema import (
     validate_answers,
 )
 from server.i18n import default_catalog, negotiate
+from server.participants.check_routes import check_page
 from server.participants.flow import Page
 from server.participants.join_limit import JoinLimitDep, client_address
 from server.participants.recruiting import (
@@ -474,6 +475,8 @@ def render_page(
     }
     if status is None:
         status = 422 if errors else 200
+    if page.kind == "check":  # its screen-out says what the check measured
+        return check_page(view, study, participant, token, common)
     if participant.screened_out is not None:
         return view.render("screened_out.html", **screen_out_page(study, participant), **common)
     if page.kind == "consent" and code_due:

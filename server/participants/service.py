@@ -11,6 +11,7 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from server.db.models import Participant, QuestionnaireResponse, Study, utcnow
+from server.participants.check import check_at_join
 from server.participants.flow import QUESTIONNAIRES, Page, study_flow
 from server.participants.recruiting import screen_out, screens_out
 from server.security import new_token
@@ -151,6 +152,7 @@ def create_participant(
         code=_new_code(session),
         external_id=external_id,
         platform=platform or None,
+        pre_check=check_at_join(study),
         language=language,
         condition_order=assign_order(study, count, random.Random(secrets.randbits(64))),
         progress=0,
@@ -167,7 +169,7 @@ def participant_by_token(session: Session, token: str) -> Participant | None:
 
 def participant_pages(participant: Participant) -> list[Page]:
     """The participant's whole flow."""
-    return study_flow(len(participant.condition_order))
+    return study_flow(len(participant.condition_order), participant.pre_check is not None)
 
 
 def current_page(participant: Participant) -> Page:
@@ -271,12 +273,13 @@ def submit_page(
     """Store the answers of page ``index`` and move on; returns the next page.
 
     Only the current page can be submitted, once; the training page ends through the live
-    session, never by a form. Consent given on the consent page's first screen
-    (:func:`give_consent`) is kept as it is. ``failed_screening``: the answers fail an
-    attention check that screens out (``screening_checks``), and the study has a screen-out.
+    session and the check page through its own socket, never by a form. Consent given on the
+    consent page's first screen (:func:`give_consent`) is kept as it is. ``failed_screening``:
+    the answers fail an attention check that screens out (``screening_checks``), and the study
+    has a screen-out.
     """
     page = _current(participant, index)
-    if page.kind in ("training", "done"):
+    if page.kind in ("check", "training", "done"):
         raise PageError("not_a_form", f"the {page.kind} page cannot be submitted")
     if page.kind == "consent" and answered(session, participant, index):
         return advance(participant)

@@ -54,6 +54,7 @@ def study_options(spec: StudySpec) -> dict[str, Any]:
         "screen_out_code": spec.screen_out_code,
         "screen_out_url": spec.screen_out_url,
         "fullscreen": spec.fullscreen,
+        "pre_check": spec.check.model_dump(exclude={"enabled"}) if spec.check.enabled else None,
         "evaluation_episodes": spec.evaluation.episodes,
         "evaluation_model": spec.evaluation.model,
     }
@@ -138,6 +139,7 @@ def describe_study(study: Study, base_url: str) -> dict[str, Any]:
         "screen_out_code": study.screen_out_code,
         "screen_out_url": study.screen_out_url,
         "fullscreen": study.fullscreen,
+        "check": study.pre_check,
         "evaluation": {"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         "link": study_link(study, base_url),
         "conditions": [describe_condition(c) for c in study.conditions],

@@ -119,6 +119,33 @@ class EvaluationSpec(BaseModel):
     (the only choice for algorithms without a reward model)."""
 
 
+class CheckSpec(BaseModel):
+    """The pre-session check: a page before the training that measures the participant's
+    connection and display and screens out those outside the limits (off by default).
+
+    The server pings the page (round trip, jitter, clock offset) and streams ``seconds`` of
+    frames of the study's first condition at its step wait; the page paints each frame at the
+    next display refresh and reports its paint time and its refresh rate
+    (``server/participants/check.py``).
+    """
+
+    model_config = ConfigDict(extra="forbid")
+
+    enabled: bool = False
+    """Whether the participant's flow has the check page (after the consent)."""
+    seconds: Annotated[float, Field(ge=1, le=30)] = 3.0
+    """Seconds of frames streamed (after one second of pings alone)."""
+    max_rtt_ms: Annotated[float, Field(gt=0, le=60_000)] = 300.0
+    """The most the median round trip to the server may take, ms."""
+    max_jitter_ms: Annotated[float, Field(ge=0, le=60_000)] = 50.0
+    """The most the round trips may vary: the mean difference between consecutive ones, ms."""
+    min_refresh_hz: Annotated[float, Field(ge=0, le=1000)] = 50.0
+    """The slowest display refresh rate taken, Hz (0: any)."""
+    max_late_frames_percent: Annotated[float, Field(ge=0, le=100)] = 10.0
+    """The most frames, in percent of those due, that may be painted late (more than one step
+    wait after their time, beyond the smallest delay of all) or not at all."""
+
+
 class StudySpec(BaseModel):
     """A study: its link, languages, texts, forms, the order of its conditions, the conditions."""
 
@@ -165,6 +192,8 @@ class StudySpec(BaseModel):
     fullscreen: bool = False
     """Ask the participant to go fullscreen before training (leaving it is recorded anyway)."""
     evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
+    check: CheckSpec = Field(default_factory=CheckSpec)
+    """The pre-session check of connection and display (``[check]``); off unless enabled."""
     conditions: Annotated[list[ConditionSpec], Field(min_length=1)]
 
     @model_validator(mode="after")

@@ -1,0 +1,285 @@
+"""The pre-session check over HTTP and its WebSocket, with a simulated page: a page that answers
+at once passes and goes on to the demographics; one whose answers take longer than the study's
+``max_rtt_ms`` is screened out, its figures stored, and its page becomes the screen-out."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+from websockets.asyncio.client import connect
+from websockets.exceptions import ConnectionClosedError
+
+from server.admin.design import SpecError, spec_from_toml, spec_to_toml
+from server.db.models import Participant
+from server.i18n import t
+from server.participants.check import (
+    CheckRecord,
+    Paint,
+    SentFrame,
+    jitter,
+    late_frames,
+    percentile,
+)
+from server.studies.service import create_study
+from server.studies.spec import CheckSpec, StudySpec
+from tests.server.conftest import LiveServer, fast_condition, start_server
+
+CLOCK_AHEAD_MS = 5000.0
+"""The simulated page's clock runs this far ahead of the server's."""
+STEP_WAIT_MS = 50
+LIMITS = {
+    "enabled": True,
+    "seconds": 1.0,
+    "max_rtt_ms": 100.0,
+    "max_jitter_ms": 60.0,
+    "min_refresh_hz": 30.0,
+    "max_late_frames_percent": 20.0,
+}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    running = start_server(tmp_path_factory.mktemp("check") / "coachable.db")
+    for slug, check in (("checked", LIMITS), ("unchecked", {})):
+        spec = StudySpec(
+            slug=slug,
+            name=slug,
+            condition_order="fixed",
+            conditions=[fast_condition(step_wait_ms=STEP_WAIT_MS)],
+            screen_out_code="NOFIT42",
+            check=check,
+            evaluation={"episodes": 0},
+        )
+        running.db.call(create_study, spec)
+    yield running
+    running.stop()
+
+
+def join_consented(server: LiveServer, slug: str) -> tuple[str, dict[str, Any]]:
+    """A new participant who has consented (over the API): their token and state."""
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        r = client.post(f"/api/studies/{slug}/participants", json={"language": "en"})
+        r.raise_for_status()
+        token = r.json()["token"]
+        headers = {"Authorization": f"Bearer {token}"}
+        r = client.post(
+            "/api/participant/pages/0", json={"answers": {"consent": True}}, headers=headers
+        )
+        r.raise_for_status()
+        return token, r.json()
+
+
+def page_clock() -> float:
+    """The simulated page's clock, ms."""
+    return time.time() * 1000.0 + CLOCK_AHEAD_MS
+
+
+async def simulated_page(ws_url: str, token: str, delay: float) -> dict[str, Any]:
+    """Go through the check as a page whose every answer to a ping leaves ``delay`` s late;
+    returns the server's result (or error) and what the page saw."""
+    seen: dict[str, Any] = {"frames": [], "pongs": 0}
+    pending: set[asyncio.Task[None]] = set()
+    async with connect(ws_url) as ws:
+
+        async def send(message: dict[str, Any]) -> None:
+            await ws.send(json.dumps(message))
+
+        async def answer(ping_id: int) -> None:
+            await asyncio.sleep(delay)
+            await send({"type": "pong", "id": ping_id, "t": page_clock()})
+
+        async def on_message(message: str | bytes) -> None:
+            if isinstance(message, bytes):
+                (n,) = struct.unpack(">I", message[:4])
+                header = json.loads(message[4 : 4 + n])
+                assert message[4 + n : 4 + n + 8] == b"\x89PNG\r\n\x1a\n"
+                seen["frames"].append(header["seq"])
+                await send({"type": "shown", "seq": header["seq"], "t": page_clock()})
+                return
+            data = json.loads(message)
+            if data["type"] == "welcome":
+                seen["welcome"] = data
+                await send({"type": "ping", "id": 0, "t": page_clock()})
+            elif data["type"] == "ping":
+                task = asyncio.create_task(answer(data["id"]))
+                pending.add(task)
+                task.add_done_callback(pending.discard)
+            elif data["type"] == "pong":
+                seen["pongs"] += 1
+            elif data["type"] == "report_due":
+                await send({"type": "report", "refresh_hz": 60.0, "rtt_ms": 1.0, "offset_ms": 0.0})
+            elif data["type"] in ("result", "error"):
+                seen["result"] = data
+
+        await send({"type": "hello", "token": token})
+        try:
+            async for message in ws:
+                await on_message(message)
+        except ConnectionClosedError:  # after an error, closed with 1008
+            pass
+    return seen
+
+
+def stored(server: LiveServer, token_of: str) -> Participant:
+    from server.participants.service import participant_by_token
+
+    def load(session: Any) -> Participant:
+        found = participant_by_token(session, token_of)
+        session.expunge(found)
+        return found
+
+    return server.db.call(load)
+
+
+def page_html(server: LiveServer, slug: str, token: str) -> str:
+    cookies = {f"coachable-{slug}": token}
+    with httpx.Client(base_url=server.url, timeout=30, cookies=cookies) as client:
+        r = client.get(f"/s/{slug}")
+        r.raise_for_status()
+        return r.text
+
+
+def test_a_quick_page_passes_and_goes_on_to_the_demographics(server: LiveServer) -> None:
+    token, state = join_consented(server, "checked")
+    assert state["page"]["kind"] == "check"
+    # consent, check, demographics, instructions, training, impression, done
+    assert state["pages"] == 7
+    html = page_html(server, "checked", token)
+    assert 'src="/static/check.js"' in html and t("en", "check.title") in html
+    # The page cannot be skipped through the API.
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        r = client.post(
+            "/api/participant/pages/1",
+            json={"answers": {}},
+            headers={"Authorization": f"Bearer {token}"},
+        )
+    assert r.status_code == 409 and r.json()["detail"]["code"] == "not_a_form"
+
+    seen = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.0))
+    result = seen["result"]
+    assert result["type"] == "result", result
+    assert result["passed"] is True and result["failed"] == []
+    assert seen["welcome"]["frames"] == 20  # 1 s of 50 ms steps
+    assert seen["frames"] == list(range(20))
+    assert seen["pongs"] == 1
+
+    participant = stored(server, token)
+    record = CheckRecord.from_json(participant.pre_check)
+    assert record.state == "passed" and participant.screened_out is None
+    figures = record.figures
+    assert figures is not None
+    assert figures.frames_due == 20 and figures.frames_painted == 20
+    assert figures.frames_late <= 2 and figures.late_percent <= 10
+    assert figures.rtt_p50_ms is not None and figures.rtt_p50_ms < 100
+    assert figures.pongs == figures.pings >= 15
+    # The page's clock is 5 s ahead: the NTP midpoint finds it within the round trip.
+    assert abs(figures.clock_offset_ms - CLOCK_AHEAD_MS) < 50
+    assert figures.refresh_hz == 60.0
+    assert record.limits.max_rtt_ms == 100.0 and record.limits.seconds == 1.0
+    assert participant.progress == 2  # the demographics
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        me = client.get("/api/participant", headers={"Authorization": f"Bearer {token}"}).json()
+    assert me["page"]["kind"] == "demographics"
+
+    # Measured once: a second check of the same participant is refused.
+    again = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.0))
+    assert again["result"]["code"] == "not_checking"
+
+
+def test_answers_slower_than_max_rtt_screen_the_participant_out(server: LiveServer) -> None:
+    token, _ = join_consented(server, "checked")
+    seen = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.15))
+    result = seen["result"]
+    assert result["passed"] is False and "rtt" in result["failed"], result
+    assert result["figures"]["rtt_p50_ms"] >= 150
+
+    participant = stored(server, token)
+    record = CheckRecord.from_json(participant.pre_check)
+    assert record.state == "failed" and "rtt" in record.failed
+    assert record.figures is not None and record.figures.rtt_p50_ms >= 150
+    assert record.figures.frames_due == 20
+    assert participant.screened_out == "connection"
+    assert participant.progress == 1  # still on the check page, which is now the screen-out
+
+    html = page_html(server, "checked", token)
+    assert 'data-testid="screened-out"' in html and 'data-testid="check-failed"' in html
+    value = f"{record.figures.rtt_p50_ms:.0f}"
+    assert t("en", "check.failed_rtt", value=value, limit="100") in html
+    assert "NOFIT42" in html  # the study's screen-out code
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        r = client.post(
+            "/api/participant/pages/1",
+            json={"answers": {}},
+            headers={"Authorization": f"Bearer {token}"},
+        )
+    assert r.status_code == 409
+
+
+def test_a_study_without_check_has_no_check_page(server: LiveServer) -> None:
+    token, state = join_consented(server, "unchecked")
+    assert state["page"]["kind"] == "demographics" and state["pages"] == 6
+    assert stored(server, token).pre_check is None
+    html = page_html(server, "unchecked", token)
+    assert "check.js" not in html
+
+
+def test_a_page_that_is_not_on_the_check_page_is_refused(server: LiveServer) -> None:
+    token, _ = join_consented(server, "unchecked")
+    seen = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.0))
+    assert seen["result"] == {
+        "type": "error",
+        "code": "not_checking",
+        "message": "the participant is on the demographics page",
+    }
+
+
+def test_the_figures_by_hand() -> None:
+    assert percentile([10.0, 20.0, 30.0, 40.0], 50) == 25.0
+    assert percentile([10.0, 20.0, 30.0, 40.0], 95) == pytest.approx(38.5)
+    assert jitter([10.0, 14.0, 11.0]) == 3.5  # (4 + 3) / 2
+    assert jitter([10.0]) is None
+    # Frames due every 0.1 s; the page's clock 2 s ahead. Paints 0.03 s after due (the steady
+    # delay), one 0.2 s after (late: 0.17 s beyond the steady delay, more than a step), one
+    # never, and one reported before its frame was sent (impossible: not painted).
+    frames = [SentFrame(k, 10.0 + 0.1 * k, 10.0 + 0.1 * k + 0.001) for k in range(5)]
+    paints = {
+        0: Paint(12.03, 10.2),
+        1: Paint(12.13, 10.3),
+        2: Paint(12.4, 10.5),
+        4: Paint(11.0, 10.6),
+    }
+    assert late_frames(frames, paints, 2.0, 0.1, tolerance=0.5) == (3, 1)
+
+
+def test_the_study_file_section_round_trips_and_names_a_wrong_field() -> None:
+    text = """
+slug = "s"
+name = "S"
+
+[check]
+enabled = true
+max_rtt_ms = 150
+seconds = 2
+
+[[conditions]]
+name = "Advice"
+env = "mountain_car"
+algorithm = "advice"
+interaction = "advice"
+"""
+    spec = spec_from_toml(text)
+    assert spec.check.enabled and spec.check.max_rtt_ms == 150 and spec.check.seconds == 2
+    assert spec.check.min_refresh_hz == 50  # the default
+    assert spec_from_toml(spec_to_toml(spec)) == spec
+    unchecked = spec.model_copy(update={"check": CheckSpec()})
+    assert "check" not in spec_to_toml(unchecked)  # a study without it reads as before
+    with pytest.raises(SpecError) as refused:
+        spec_from_toml(text.replace("max_rtt_ms = 150", "max_rtt = 150"))
+    assert "check.max_rtt" in str(refused.value)
