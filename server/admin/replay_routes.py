@@ -98,6 +98,7 @@ def participant_record(session: Session, participant_id: int) -> dict[str, Any] 
             "shown": participant.frames_shown,
             "dropped": participant.frames_dropped,
         },
+        "check": participant.pre_check,
         "runs": [
             {
                 "id": run.id,

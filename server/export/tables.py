@@ -28,6 +28,7 @@ from server.db.models import (
     UTCDateTime,
 )
 from server.evaluation.queue import FIRST_SEED
+from server.participants.check import CHECK_COLUMNS, check_rows
 
 Row = dict[str, Any]
 SECRET = {"token"}
@@ -143,6 +144,8 @@ def table_columns(name: str, table: list[Row]) -> list[str]:
         return ANSWER_COLUMNS
     if name == "evaluation_episodes":
         return EVALUATION_EPISODE_COLUMNS
+    if name == "pre_session_checks":
+        return CHECK_COLUMNS
     return list(table[0]) if table else []
 
 
@@ -157,12 +160,12 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
         lambda q: q.where(QuestionnaireResponse.participant_id.in_(participants)),
     )
     evaluations = rows(session, Evaluation, lambda q: q.where(Evaluation.run_id.in_(runs)))
+    people = rows(session, Participant, lambda q: q.where(Participant.study_id == study.id))
     return {
         "studies": rows(session, Study, lambda q: q.where(Study.id == study.id)),
         "conditions": rows(session, Condition, lambda q: q.where(Condition.study_id == study.id)),
-        "participants": rows(
-            session, Participant, lambda q: q.where(Participant.study_id == study.id)
-        ),
+        "participants": people,
+        "pre_session_checks": check_rows(people),
         "questionnaire_responses": responses,
         "questionnaire_answers": answer_rows(responses),
         "runs": rows(session, TrainingRun, lambda q: q.where(TrainingRun.id.in_(runs))),
@@ -223,6 +226,8 @@ def to_json(table: list[Row]) -> str:
 def time_columns(name: str) -> list[str]:
     """The exported names of table ``name``'s points in time (none for the derived tables)."""
     model = TABLE_MODELS.get(name)
+    if name == "pre_session_checks":
+        return ["t_measured_unix"]
     return [] if model is None else [exported_name(c) for c in columns(model) if is_time(c)]
 
 

@@ -16,8 +16,10 @@ import pytest
 from websockets.asyncio.client import connect
 from websockets.exceptions import ConnectionClosedError
 
+from server.admin.accounts import create_admin
 from server.admin.design import SpecError, spec_from_toml, spec_to_toml
 from server.db.models import Participant
+from server.export.tables import table_columns, tables_for_slug
 from server.i18n import t
 from server.participants.check import (
     CheckRecord,
@@ -29,6 +31,7 @@ from server.participants.check import (
 )
 from server.studies.service import create_study
 from server.studies.spec import CheckSpec, StudySpec
+from tests.admin.conftest import PASSWORD, USERNAME, log_in
 from tests.server.conftest import LiveServer, fast_condition, start_server
 
 CLOCK_AHEAD_MS = 5000.0
@@ -256,6 +259,38 @@ def test_the_figures_by_hand() -> None:
         4: Paint(11.0, 10.6),
     }
     assert late_frames(frames, paints, 2.0, 0.1, tolerance=0.5) == (3, 1)
+
+
+def test_the_figures_are_on_the_dashboard_and_in_the_export(server: LiveServer) -> None:
+    token, _ = join_consented(server, "checked")
+    asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.15))
+    participant = stored(server, token)
+    figures = CheckRecord.from_json(participant.pre_check).figures
+    assert figures is not None
+
+    tables = server.db.call(tables_for_slug, "checked")
+    row = next(r for r in tables["pre_session_checks"] if r["participant_id"] == participant.id)
+    assert row["state"] == "failed" and row["passed"] is False and "rtt" in row["failed"]
+    assert row["rtt_p50_ms"] == figures.rtt_p50_ms and row["frames_due"] == 20
+    assert row["limit_max_rtt_ms"] == 100.0 and row["limit_seconds"] == 1.0
+    assert isinstance(row["t_measured_unix"], float)
+    assert abs(row["t_measured_unix"] - time.time()) < 60
+    assert table_columns("pre_session_checks", []) == list(row)
+    assert tables_for_slug_has_no_checks(server)
+
+    server.db.call(create_admin, USERNAME, PASSWORD)
+    with httpx.Client(base_url=server.url, timeout=30) as client:
+        assert log_in(client).status_code == 303
+        html = client.get(f"/admin/participants/{participant.id}").text
+        detail = client.get(f"/api/admin/participants/{participant.id}").json()
+    assert "Pre-session check" in html
+    assert f"RTT p50 {figures.rtt_p50_ms:.1f} ms" in html and "(rtt" in html
+    assert detail["check"]["figures"]["rtt_p50_ms"] == figures.rtt_p50_ms
+
+
+def tables_for_slug_has_no_checks(server: LiveServer) -> bool:
+    """A study without the check exports an empty table of checks."""
+    return server.db.call(tables_for_slug, "unchecked")["pre_session_checks"] == []
 
 
 def test_the_study_file_section_round_trips_and_names_a_wrong_field() -> None:
