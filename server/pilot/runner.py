@@ -20,6 +20,7 @@ from typing import Any
 import httpx
 
 from server.live.sim_client import Network, Paint, SimulatedPage
+from server.participants.check_client import check_url, take_check
 from server.pilot.answers import plausible_answers
 from server.pilot.service import form_of_page, mark_pilot
 from server.pilot.teachers import make_behaviour
@@ -145,7 +146,10 @@ async def pilot_participant(
         headers = {"Authorization": f"Bearer {token}"}
         while (kind := state["page"]["kind"]) != "done":
             on_page(kind)
-            if kind == "training":
+            if kind == "check":  # on loopback a simulated page passes a study's limits
+                await take_check(check_url(target.ws_url), token)
+                response = await http.get("/api/participant", headers=headers)
+            elif kind == "training":
                 await train(target, token, teacher, seed)
                 response = await http.get("/api/participant", headers=headers)
             else:

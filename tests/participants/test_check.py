@@ -5,16 +5,13 @@ at once passes and goes on to the demographics; one whose answers take longer th
 from __future__ import annotations
 
 import asyncio
-import json
-import struct
 import time
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
-from websockets.asyncio.client import connect
-from websockets.exceptions import ConnectionClosedError
+from sqlalchemy import select
 
 from server.admin.accounts import create_admin
 from server.admin.design import SpecError, spec_from_toml, spec_to_toml
@@ -29,6 +26,8 @@ from server.participants.check import (
     late_frames,
     percentile,
 )
+from server.participants.check_client import CheckVisit, take_check
+from server.pilot.runner import PilotTarget, pilot_participant
 from server.studies.service import create_study
 from server.studies.spec import CheckSpec, StudySpec
 from tests.admin.conftest import PASSWORD, USERNAME, log_in
@@ -79,55 +78,10 @@ def join_consented(server: LiveServer, slug: str) -> tuple[str, dict[str, Any]]:
         return token, r.json()
 
 
-def page_clock() -> float:
-    """The simulated page's clock, ms."""
-    return time.time() * 1000.0 + CLOCK_AHEAD_MS
-
-
-async def simulated_page(ws_url: str, token: str, delay: float) -> dict[str, Any]:
-    """Go through the check as a page whose every answer to a ping leaves ``delay`` s late;
-    returns the server's result (or error) and what the page saw."""
-    seen: dict[str, Any] = {"frames": [], "pongs": 0}
-    pending: set[asyncio.Task[None]] = set()
-    async with connect(ws_url) as ws:
-
-        async def send(message: dict[str, Any]) -> None:
-            await ws.send(json.dumps(message))
-
-        async def answer(ping_id: int) -> None:
-            await asyncio.sleep(delay)
-            await send({"type": "pong", "id": ping_id, "t": page_clock()})
-
-        async def on_message(message: str | bytes) -> None:
-            if isinstance(message, bytes):
-                (n,) = struct.unpack(">I", message[:4])
-                header = json.loads(message[4 : 4 + n])
-                assert message[4 + n : 4 + n + 8] == b"\x89PNG\r\n\x1a\n"
-                seen["frames"].append(header["seq"])
-                await send({"type": "shown", "seq": header["seq"], "t": page_clock()})
-                return
-            data = json.loads(message)
-            if data["type"] == "welcome":
-                seen["welcome"] = data
-                await send({"type": "ping", "id": 0, "t": page_clock()})
-            elif data["type"] == "ping":
-                task = asyncio.create_task(answer(data["id"]))
-                pending.add(task)
-                task.add_done_callback(pending.discard)
-            elif data["type"] == "pong":
-                seen["pongs"] += 1
-            elif data["type"] == "report_due":
-                await send({"type": "report", "refresh_hz": 60.0, "rtt_ms": 1.0, "offset_ms": 0.0})
-            elif data["type"] in ("result", "error"):
-                seen["result"] = data
-
-        await send({"type": "hello", "token": token})
-        try:
-            async for message in ws:
-                await on_message(message)
-        except ConnectionClosedError:  # after an error, closed with 1008
-            pass
-    return seen
+def check(server: LiveServer, token: str, delay_s: float = 0.0) -> CheckVisit:
+    """The check of ``token`` by a simulated page whose clock is 5 s ahead."""
+    url = f"ws://127.0.0.1:{server.port}/ws/check"
+    return asyncio.run(take_check(url, token, delay_s, clock_ahead_ms=CLOCK_AHEAD_MS))
 
 
 def stored(server: LiveServer, token_of: str) -> Participant:
@@ -165,13 +119,13 @@ def test_a_quick_page_passes_and_goes_on_to_the_demographics(server: LiveServer)
         )
     assert r.status_code == 409 and r.json()["detail"]["code"] == "not_a_form"
 
-    seen = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.0))
-    result = seen["result"]
-    assert result["type"] == "result", result
+    seen = check(server, token)
+    result = seen.result
+    assert result is not None and result["type"] == "result", result
     assert result["passed"] is True and result["failed"] == []
-    assert seen["welcome"]["frames"] == 20  # 1 s of 50 ms steps
-    assert seen["frames"] == list(range(20))
-    assert seen["pongs"] == 1
+    assert seen.welcome is not None and seen.welcome["frames"] == 20  # 1 s of 50 ms steps
+    assert seen.frames == list(range(20))
+    assert seen.pongs == 1
 
     participant = stored(server, token)
     record = CheckRecord.from_json(participant.pre_check)
@@ -192,15 +146,14 @@ def test_a_quick_page_passes_and_goes_on_to_the_demographics(server: LiveServer)
     assert me["page"]["kind"] == "demographics"
 
     # Measured once: a second check of the same participant is refused.
-    again = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.0))
-    assert again["result"]["code"] == "not_checking"
+    again = check(server, token).result
+    assert again is not None and again["code"] == "not_checking"
 
 
 def test_answers_slower_than_max_rtt_screen_the_participant_out(server: LiveServer) -> None:
     token, _ = join_consented(server, "checked")
-    seen = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.15))
-    result = seen["result"]
-    assert result["passed"] is False and "rtt" in result["failed"], result
+    result = check(server, token, delay_s=0.15).result
+    assert result is not None and result["passed"] is False and "rtt" in result["failed"], result
     assert result["figures"]["rtt_p50_ms"] >= 150
 
     participant = stored(server, token)
@@ -235,8 +188,7 @@ def test_a_study_without_check_has_no_check_page(server: LiveServer) -> None:
 
 def test_a_page_that_is_not_on_the_check_page_is_refused(server: LiveServer) -> None:
     token, _ = join_consented(server, "unchecked")
-    seen = asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.0))
-    assert seen["result"] == {
+    assert check(server, token).result == {
         "type": "error",
         "code": "not_checking",
         "message": "the participant is on the demographics page",
@@ -263,7 +215,7 @@ def test_the_figures_by_hand() -> None:
 
 def test_the_figures_are_on_the_dashboard_and_in_the_export(server: LiveServer) -> None:
     token, _ = join_consented(server, "checked")
-    asyncio.run(simulated_page(f"ws://127.0.0.1:{server.port}/ws/check", token, 0.15))
+    check(server, token, delay_s=0.15)
     participant = stored(server, token)
     figures = CheckRecord.from_json(participant.pre_check).figures
     assert figures is not None
@@ -318,3 +270,20 @@ interaction = "advice"
     with pytest.raises(SpecError) as refused:
         spec_from_toml(text.replace("max_rtt_ms = 150", "max_rtt = 150"))
     assert "check.max_rtt" in str(refused.value)
+
+
+def test_a_pilot_takes_the_check_and_the_rest_of_the_study(server: LiveServer) -> None:
+    target = PilotTarget(server.url, server.db.run)
+    code = asyncio.run(pilot_participant(target, "checked", "oracle", seed=1))
+
+    def load(session: Any) -> Participant:
+        found = session.scalar(select(Participant).where(Participant.code == code))
+        session.expunge(found)
+        return found
+
+    participant = server.db.call(load)
+    assert participant.pilot and participant.finished_at is not None
+    record = CheckRecord.from_json(participant.pre_check)
+    assert record.state == "passed" and record.figures is not None
+    assert record.figures.frames_painted == 20 and record.figures.refresh_hz == 60.0
+    assert record.figures.page_rtt_p50_ms is not None
