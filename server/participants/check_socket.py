@@ -24,10 +24,11 @@ import contextlib
 import json
 import secrets
 import struct
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Annotated, Any, Literal
 
-from pydantic import Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from sqlalchemy.orm import Session
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
@@ -43,7 +44,6 @@ from server.live.protocol import (
     Pong,
     Seq,
     Shown,
-    _Message,
 )
 from server.participants.check import (
     PAINT_GRACE_S,
@@ -66,6 +66,10 @@ PAGE_PINGS = 50
 """The most pings a page may send."""
 MESSAGE_BYTES = 4096
 """The longest message a check page sends (its messages are a few dozen bytes)."""
+
+
+class _Message(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
 
 
 class PagePing(_Message):
@@ -246,25 +250,38 @@ class CheckRun:
         )
 
 
-async def _send(websocket: WebSocket, message: dict[str, Any]) -> None:
-    await websocket.send_text(json.dumps(message))
+class Sender:
+    """One socket's messages, one at a time, each stamped as it leaves: a ping waiting behind a
+    frame takes its time when it is actually sent."""
+
+    def __init__(self, websocket: WebSocket) -> None:
+        self.websocket = websocket
+        self._lock = asyncio.Lock()
+
+    async def send(self, build: Callable[[], dict[str, Any] | bytes]) -> None:
+        """Send what ``build`` makes at the moment the socket is free (JSON, or a frame)."""
+        async with self._lock:
+            data = build()
+            if isinstance(data, bytes):
+                await self.websocket.send_bytes(data)
+            else:
+                await self.websocket.send_text(json.dumps(data))
+
+    async def refuse(self, code: str, message: str) -> None:
+        """Send an error and close with 1008 (the page may be gone already)."""
+        error = {"type": "error", "code": code, "message": message}
+        with contextlib.suppress(RuntimeError, WebSocketDisconnect):
+            await self.send(lambda: error)
+            await self.websocket.close(CLOSE_POLICY, code)
 
 
-async def _refuse(websocket: WebSocket, code: str, message: str) -> None:
-    try:
-        await _send(websocket, {"type": "error", "code": code, "message": message})
-        await websocket.close(CLOSE_POLICY, code)
-    except (RuntimeError, WebSocketDisconnect):
-        pass
-
-
-async def _pings(websocket: WebSocket, run: CheckRun, now: Any) -> None:
+async def _pings(out: Sender, run: CheckRun, now: Callable[[], float]) -> None:
     while True:
-        await _send(websocket, run.ping(now()))
+        await out.send(lambda: run.ping(now()))
         await asyncio.sleep(PING_INTERVAL_S)
 
 
-async def _drive(websocket: WebSocket, run: CheckRun, db: Any, now: Any) -> None:
+async def _drive(out: Sender, run: CheckRun, db: Any, now: Callable[[], float]) -> None:
     """Ping, stream the frames at their pace, ask for the report, decide, answer, close."""
     target = run.target
     step = target.step_wait_ms / 1000.0
@@ -279,39 +296,53 @@ async def _drive(websocket: WebSocket, run: CheckRun, db: Any, now: Any) -> None
         "seconds": PING_LEAD_S + n * step,
         "t": start * 1000.0,
     }
-    await _send(websocket, welcome)
-    pinging = asyncio.create_task(_pings(websocket, run, now))
+    await out.send(lambda: welcome)
+    pinging = asyncio.create_task(_pings(out, run, now))
     try:
         frames = await rendering
         first = max(start + PING_LEAD_S, now())
         for seq, png in enumerate(frames):
             due = first + seq * step
             await asyncio.sleep(max(0.0, due - now()))
-            sent = now()
-            run.frames.append(SentFrame(seq, due, sent))
-            header = {"seq": seq, "t": sent * 1000.0, "due": due * 1000.0}
-            await websocket.send_bytes(frame_message(header, png))
+
+            def stamped(seq: int = seq, due: float = due, png: bytes = png) -> bytes:
+                sent = now()
+                run.frames.append(SentFrame(seq, due, sent))
+                header = {"seq": seq, "t": sent * 1000.0, "due": due * 1000.0}
+                return frame_message(header, png)
+
+            await out.send(stamped)
         await asyncio.sleep(PAINT_GRACE_S)
     finally:
         pinging.cancel()
     run.reported_due = True
-    await _send(websocket, {"type": "report_due"})
+    await out.send(lambda: {"type": "report_due"})
     try:
         await asyncio.wait_for(run.reported.wait(), REPORT_WAIT_S)
     except TimeoutError:
-        await _refuse(websocket, "no_report", f"no report within {REPORT_WAIT_S:g} s")
+        await out.refuse("no_report", f"no report within {REPORT_WAIT_S:g} s")
         return
     record = await db.run(store_outcome, target.participant_id, run.figures(), now())
     figures = None if record.figures is None else asdict(record.figures)
     result = {"type": "result", "passed": record.state == "passed", "failed": list(record.failed)}
-    await _send(websocket, {**result, "figures": figures})
-    await websocket.close(CLOSE_NORMAL)
+    await out.send(lambda: {**result, "figures": figures})
+    await out.websocket.close(CLOSE_NORMAL)
+
+
+def running_checks(app_state: Any) -> set[int]:
+    """The participants whose check this process is measuring now."""
+    running = getattr(app_state, "checks_running", None)
+    if running is None:
+        running = app_state.checks_running = set()
+    return running
 
 
 async def check_endpoint(websocket: WebSocket) -> None:
-    """Serve one check page over its WebSocket until the check ends or the page goes."""
+    """Serve one check page over its WebSocket until the check ends or the page goes; one check
+    of a participant at a time (a second page of theirs is refused ``check_running``)."""
     state = websocket.app.state
     settings, db, clock = state.settings, state.db, state.clock
+    out = Sender(websocket)
     await websocket.accept()
     try:
         text = await asyncio.wait_for(websocket.receive_text(), settings.hello_timeout)
@@ -319,16 +350,19 @@ async def check_endpoint(websocket: WebSocket) -> None:
         if not isinstance(hello, Hello):
             raise CheckRefusal("not_hello", "the first message must be a hello")
         target = await db.run(find_checking, hello.token)
+        if target.participant_id in running_checks(state):
+            raise CheckRefusal("check_running", "another page of the participant is checking")
     except TimeoutError:
-        await _refuse(websocket, "no_hello", "no hello within the time")
+        await out.refuse("no_hello", "no hello within the time")
         return
     except CheckRefusal as err:
-        await _refuse(websocket, err.code, err.message)
+        await out.refuse(err.code, err.message)
         return
     except (WebSocketDisconnect, RuntimeError, KeyError):
         return
+    running_checks(state).add(target.participant_id)
     run = CheckRun(target, settings.ws_time_tolerance)
-    driver = asyncio.create_task(_drive(websocket, run, db, clock.now))
+    driver = asyncio.create_task(_drive(out, run, db, clock.now))
     try:
         while not driver.done():
             message = await websocket.receive()
@@ -337,10 +371,10 @@ async def check_endpoint(websocket: WebSocket) -> None:
                 break
             answer = run.receive(parse(message.get("text")), received)
             if answer is not None:
-                await _send(websocket, answer)
+                await out.send(lambda answer=answer: answer)
     except CheckRefusal as err:
         driver.cancel()
-        await _refuse(websocket, err.code, err.message)
+        await out.refuse(err.code, err.message)
     except (WebSocketDisconnect, RuntimeError):
         pass
     finally:
@@ -348,3 +382,4 @@ async def check_endpoint(websocket: WebSocket) -> None:
             driver.cancel()
         with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, RuntimeError):
             await driver
+        running_checks(state).discard(target.participant_id)

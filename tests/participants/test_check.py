@@ -287,3 +287,18 @@ def test_a_pilot_takes_the_check_and_the_rest_of_the_study(server: LiveServer) -
     assert record.state == "passed" and record.figures is not None
     assert record.figures.frames_painted == 20 and record.figures.refresh_hz == 60.0
     assert record.figures.page_rtt_p50_ms is not None
+
+
+def test_a_second_page_of_a_participant_being_checked_is_refused(server: LiveServer) -> None:
+    token, _ = join_consented(server, "checked")
+    url = f"ws://127.0.0.1:{server.port}/ws/check"
+
+    async def both() -> tuple[CheckVisit, CheckVisit]:
+        first = asyncio.create_task(take_check(url, token))
+        await asyncio.sleep(0.5)  # the first page is being pinged
+        second = await take_check(url, token)
+        return await first, second
+
+    first, second = asyncio.run(both())
+    assert second.result is not None and second.result["code"] == "check_running"
+    assert first.result is not None and first.result["passed"] is True
