@@ -213,7 +213,13 @@ def test_a_killed_process_leaves_the_monitor_and_its_participant_resumes_on_the_
         client, _ = await asyncio.to_thread(researcher_on, proxy, b)
         # Mid-episode, after the first episode's checkpoint.
         await page.wait_paint(lambda p: p.header["episode"] >= 2 and p.step >= 5, WAIT)
-        listed = (await asyncio.to_thread(monitor, client))[pid]
+        # B shows A's figures as of A's last heartbeat, which may still be of the countdown.
+        deadline = time.monotonic() + WAIT
+        while True:
+            listed = (await asyncio.to_thread(monitor, client)).get(pid, {})
+            if (listed.get("episode") or 0) >= 2 or time.monotonic() > deadline:
+                break
+            await asyncio.sleep(0.2)
         server = proxy.servers[proxy.upstreams.index(a)]
         workers = children(server.pid)
         os.kill(server.pid, signal.SIGKILL)
