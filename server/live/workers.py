@@ -66,8 +66,15 @@ def _send(sock: socket.socket, message: Any) -> None:
 def worker_main(sock: socket.socket) -> None:
     """Serve requests until the server closes the socket."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl+C stops the server, which stops us.
-    from server.live.agent_host import AgentHost  # the heavy imports happen here, once
+    from agents import checkpoint  # noqa: F401 - torch, for the first checkpoint's save
+    from agents.registry import LEARNERS, learner_classes
+    from server.live.agent_host import AgentHost
 
+    # The heavy imports happen here, once, before the first session: imported on first use,
+    # the deep learners and the checkpoint format (torch, seconds) would stall every session
+    # of this worker at the first episode's end.
+    for channel in LEARNERS:
+        learner_classes(channel)
     gc.collect()
     gc.freeze()  # as in the server process: no full collection walks the imported modules
     hosts: dict[str, AgentHost] = {}
