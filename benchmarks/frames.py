@@ -24,7 +24,7 @@ from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from envs.frames import encode_indexed_png  # noqa: E402
+from envs.frames import FrameEncoder, encode_indexed_png  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,9 @@ class Timings:
     base_render: float = 0.0
     base_encode: float = 0.0
     base_size: int = 0
+    banded: float = 0.0
+    """Encoding with the live runs' ``FrameEncoder`` (only changed bands compressed again)."""
+    banded_size: int = 0
     frames: int = 0
 
 
@@ -112,6 +115,7 @@ def measure(case: Case, env: Any, frames: int, seed: int) -> Timings:
         base.render()
 
     t = Timings()
+    banded = FrameEncoder()
     clock = time.perf_counter
     for _ in range(frames):
         start = clock()
@@ -122,6 +126,9 @@ def measure(case: Case, env: Any, frames: int, seed: int) -> Timings:
         t.render += rendered - start
         t.encode += encoded - rendered
         t.size += len(png)
+        start = clock()
+        t.banded_size += len(banded.encode(index, palette))
+        t.banded += clock() - start
 
         start = clock()
         rgb = base.render() if base is not None else env.render()
@@ -152,6 +159,7 @@ def print_table(rows: list[tuple[str, Timings]]) -> None:
     header = (
         f"{'env':<13} {'render':>7} {'encode':>7} {'total':>7} {'bytes':>7} │"
         f" {'base render':>11} {'base PNG':>9} {'base total':>10} {'bytes':>7} │ {'speed-up':>8}"
+        f" │ {'banded':>7} {'bytes':>7}"
     )
     print("ms per frame; ours = render_indexed + palette PNG, base = render() + Pillow PNG")
     print(header)
@@ -164,6 +172,7 @@ def print_table(rows: list[tuple[str, Timings]]) -> None:
             f"{name:<13} {t.render / n * 1e3:7.3f} {t.encode / n * 1e3:7.3f} {ours:7.3f}"
             f" {t.size // n:7d} │ {t.base_render / n * 1e3:11.3f} {t.base_encode / n * 1e3:9.3f}"
             f" {base:10.3f} {t.base_size // n:7d} │ {base / ours:7.1f}x"
+            f" │ {t.banded / n * 1e3:7.3f} {t.banded_size // n:7d}"
         )
 
 
