@@ -38,9 +38,9 @@ from server.db.models import (
     TrainingRun,
 )
 from server.live.agent_host import observation_list
+from server.live.condition import FAMILIARIZATION_MAX_STEPS
 from server.live.protocol import decode_frame
 from server.live.sim_client import Network, OracleBehaviour
-from server.live.condition import FAMILIARIZATION_MAX_STEPS
 from server.participants.service import token_hash
 from tests.admin.conftest import PASSWORD, USERNAME, log_in, make_app
 from tests.admin.test_monitor import WAIT, RecordingPage, admin_cookie, participant_id
