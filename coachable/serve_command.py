@@ -148,6 +148,10 @@ def run(args: argparse.Namespace) -> int:
         if study.is_open:
             described = describe_study(study, settings.base_url)
             print(f"  {study.name}: participant link {described['link']}")
+    print(
+        f"  dashboard: {settings.base_url}/admin (an account: coachable admin create NAME"
+        f"{'' if settings.database_url else f' --db {settings.db_path}'})"
+    )
     descriptors = raise_descriptor_limit()
     limits = connection_options(settings, descriptors)
     print(
