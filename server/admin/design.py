@@ -136,6 +136,8 @@ def spec_of_study(study: Study) -> StudySpec:
                 "resettable": c.resettable,
                 "stoppable": c.stoppable,
                 "countdown_s": c.countdown_s,
+                "playout": c.playout,
+                "playout_max_ms": c.playout_max_ms,
             }
             for c in study.conditions
         ],

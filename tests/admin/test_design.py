@@ -305,3 +305,20 @@ def test_a_saved_study_file_keeps_its_comments_as_written(app, admin_client):
 def textarea(page: str) -> str:
     """The study file in the page's text area."""
     return re.search(r'<textarea id="toml"[^>]*>(.*?)</textarea>', page, re.S).group(1)
+
+
+def test_a_conditions_playout_survives_the_study_file_the_dashboard_makes(app):
+    from server.admin.design import spec_of_study
+    from server.studies.service import create_study
+
+    spec = spec_from_toml(templates()["mountain-car-2"])
+    paced = [
+        c.model_copy(update={"playout": "off" if i else "adaptive", "playout_max_ms": 30 + i})
+        for i, c in enumerate(spec.conditions)
+    ]
+    app.state.db.call(create_study, spec.model_copy(update={"slug": "paced", "conditions": paced}))
+    stored = app.state.db.call(lambda s: spec_of_study(get_study(s, "paced")))
+    again = spec_from_toml(spec_to_toml(stored))
+    assert [(c.playout, c.playout_max_ms) for c in again.conditions] == [
+        (c.playout, c.playout_max_ms) for c in paced
+    ]
