@@ -55,7 +55,9 @@ def test_an_empty_database_gets_the_demo_study(app):
         "max_react": 0.9,
     }
     page = call(app, "GET", "/s/mountain-car-2")
-    assert page.status_code == 200 and "Mountain Car (2)" in page.text
+    # The participant's page: the neutral title, not the researcher's name of the study.
+    assert page.status_code == 200 and "A study on teaching a computer" in page.text
+    assert "Mountain Car (2)" not in page.text
     assert call(app, "GET", "/s/no-such-study").status_code == 404
     assert call(app, "GET", "/api/health").json()["status"] == "ok"
 

@@ -300,6 +300,7 @@ def test_the_page_says_what_is_true_now_and_offers_only_what_is_possible(
 
     # A press during the countdown is refused, and the refusal ends with the countdown.
     played.countdown(2)
+    expect(page.locator("#countdown")).not_to_have_text("")  # the countdown is on the page
     page.keyboard.press("ArrowUp")
     expect(sent).to_have_text(t(lang, "errors.not_running"))
     played.frame("training", 1, 2, 0, LIMIT)
