@@ -95,6 +95,16 @@ class RawPage:
             return self._closed(Answer(), closed)
         return self.wait(done or (lambda m: m["type"] == "error"))
 
+    def send_all(self, messages: list[dict[str, Any]]) -> None:
+        """Send ``messages`` back to back without waiting; stop quietly if the server closes
+        the socket on the way (what it already sent is read next, then the close)."""
+        self.ensure_open()
+        for message in messages:
+            try:
+                self.ws.send(json.dumps(message))
+            except ConnectionClosed:
+                return
+
     def post(self, message: dict[str, Any]) -> None:
         """Send ``message`` without waiting for anything (a reset, a finish)."""
         self.ensure_open()

@@ -4,7 +4,6 @@ interaction limit still holds, and another participant trains on at its pace."""
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -101,9 +100,9 @@ def send_flood(page: RawPage, frame: dict[str, Any], prefix: str, n: int) -> lis
     """``n`` feedback events on ``frame``, sent back to back; their ids."""
     ids = [f"{prefix}-{i}" for i in range(n)]
     t = time.time() * 1000.0
-    for event_id in ids:
-        message = {"type": "feedback", "id": event_id, "value": 1, "t": t, "frame": frame["seq"]}
-        page.ws.send(json.dumps(message))
+    page.send_all(
+        [{"type": "feedback", "id": i, "value": 1, "t": t, "frame": frame["seq"]} for i in ids]
+    )
     return ids
 
 

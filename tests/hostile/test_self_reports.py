@@ -35,8 +35,7 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[LiveServe
 
 def refusals_until_closed(page: RawPage, messages: list[dict]) -> tuple[list[dict], object]:
     """Send ``messages`` back to back; the refusals read until the socket closes."""
-    for message in messages:
-        page.ws.send(json.dumps(message))
+    page.send_all(messages)
     refused: list[dict] = []
 
     def record(message: dict) -> bool:
