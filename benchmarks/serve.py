@@ -432,7 +432,7 @@ def measure(
         )
         try:
             base = f"http://127.0.0.1:{port}"
-            deadline = time.time() + 60
+            deadline = time.time() + 120  # a loaded machine starts it slowly
             while True:
                 try:
                     if httpx.get(f"{base}/api/health", timeout=1).status_code == 200:
