@@ -29,6 +29,7 @@ LEARNERS: dict[str, dict[str, str]] = {
     "f": {
         "tamer": "agents.learners.tamer:Tamer",
         "deep_tamer": "agents.learners.deep_tamer:DeepTamer",
+        "coach": "agents.learners.coach:Coach",
     },
     "a": {
         "advice": "agents.learners.advice:Advice",
@@ -74,6 +75,8 @@ class Algorithm:
     learners: dict[str, str] = field(default_factory=dict)
     """Learner kinds the algorithm fixes, whatever the environment's defaults say."""
     thesis: str = ""
+    preferences: str | None = None
+    """How Q uses the reward learned from preference answers: "replace" or "add"; None: no r̂."""
 
     @property
     def uses_reward(self) -> bool:
@@ -204,9 +207,36 @@ ALGORITHMS = _algorithms(
         learners={"a_s": "srl_table"},
         thesis="3.1.8",
     ),
+    Algorithm(
+        "preference",
+        "Preferences",
+        ("q",),
+        {"kind": "fixed", "q": 1.0},
+        "Q from r̂ alone: a Bradley–Terry reward model of the teacher's clip comparisons.",
+        thesis="6.2",
+        preferences="replace",
+    ),
+    Algorithm(
+        "sim_preference",
+        "Sim Preferences",
+        ("q",),
+        {"kind": "fixed", "q": 1.0},
+        "Q from the environment's reward plus r̂ learned from clip comparisons.",
+        thesis="6.2",
+        preferences="add",
+    ),
+    Algorithm(
+        "coach",
+        "COACH",
+        ("f",),
+        {"kind": "fixed", "f": 1.0},
+        "A softmax actor; feedback is the advantage of the executed action (MacGlashan 2017).",
+        learners={"f": "coach"},
+        thesis="6.2",
+    ),
 )
 
-TOP_KEYS = ("q", "f", "a", "a_s", "weights", "credit", "policy", "fusion")
+TOP_KEYS = ("q", "f", "a", "a_s", "weights", "credit", "policy", "fusion", "preferences")
 
 
 def deep_merge(base: dict[str, Any], override: dict[str, Any]) -> dict[str, Any]:
@@ -257,6 +287,12 @@ def resolve_config(
         if fixed is not None and fixed != cfg[ch]["kind"]:
             # Another learner kind: its settings do not carry over, only the features do.
             cfg[ch] = {"kind": fixed, "features": cfg[ch]["features"]}
+    if algo.preferences is not None:
+        from agents.preferences.learner import preference_config
+
+        cfg["preferences"] = preference_config(algo.preferences, base["channels"]["f"]["features"])
+    elif "preferences" in overrides:
+        raise ValueError(f"{algorithm} asks no preferences; only preference algorithms do")
     cfg = deep_merge(cfg, algorithm_defaults(env, algorithm))
     cfg = deep_merge(cfg, overrides)
     for ch in set(CHANNELS) - set(algo.channels):
@@ -325,6 +361,12 @@ def build_agent(
         features = feature_cache[key]
         learner = _build_learner(ch, ch_cfg, features, n_actions, seed * 1000 + i)
         channels[ch] = Channel(features, learner)
+    if algo.preferences is not None:
+        from agents.preferences.learner import preference_channel
+
+        channels["q"] = preference_channel(
+            channels["q"], cfg["preferences"], observation_space, n_actions, seed * 1000 + 7
+        )
     policy_cfg = dict(cfg["policy"])
     unknown = set(policy_cfg) - {"start", "end", "decay_episodes"}
     if unknown:
