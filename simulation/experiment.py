@@ -33,7 +33,7 @@ from typing import Any
 EVALUATION_PLOTS = ("boxplot", "histogram")
 EVAL_MODELS = ("fused", "q")
 SCORES = ("eval", "train")
-CONFIG_KEYS = ("q", "f", "a", "a_s", "weights", "credit", "policy", "fusion")
+CONFIG_KEYS = ("q", "f", "a", "a_s", "weights", "credit", "policy", "fusion", "preferences")
 """Keys of an algorithm table that override the algorithm's configuration (agents.registry)."""
 
 
@@ -55,6 +55,12 @@ class TeacherSpec:
     human: dict[str, Any] | None = None
     """Settings of the human-like teacher model (envs.teachers.human_like.HumanModel: delay,
     error, fatigue, drift, ...); None: the thesis's oracle teacher, immediate and never wrong."""
+    preference: dict[str, Any] | None = None
+    """The preference teacher of algorithms that ask queries (envs.teachers.preference_teachers:
+    rule = oracle, stoch, mistake, skip, equal or myopic, and beta, epsilon, ...); None: oracle."""
+    judge: str = "oracle"
+    """How feedback is judged: "oracle" (the thesis's rule) or "advantage" (better than what the
+    agent usually does, for COACH: envs.teachers.policy_dependent)."""
 
 
 @dataclass(frozen=True)
@@ -256,7 +262,18 @@ def _teacher(source: str, where: str, table: Any) -> TeacherSpec:
         except (TypeError, ValueError) as err:
             raise _fail(source, f"{where}human", str(err)) from None
         human = dict(human)
-    return TeacherSpec(oracle, probability, kinds, human)
+    preference = table.get("preference")
+    if preference is not None:
+        _typed(source, f"{where}preference", preference, dict, "a table of B-Pref settings")
+        from envs.teachers.preference_teachers import make_preference_teacher
+
+        try:
+            make_preference_teacher("", preference)
+        except (TypeError, ValueError) as err:
+            raise _fail(source, f"{where}preference", str(err)) from None
+        preference = dict(preference)
+    judge = _choice(source, f"{where}judge", table.get("judge", "oracle"), ("oracle", "advantage"))
+    return TeacherSpec(oracle, probability, kinds, human, preference, judge)
 
 
 def _algorithm(source: str, index: int, table: Any) -> AlgorithmSpec:

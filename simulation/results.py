@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from simulation.experiment import Experiment
+from simulation.preference_queries import EFFORT_COLUMNS
 from simulation.runner import RunResult, interaction_columns
 
 Z95 = 1.959963984540054
@@ -115,7 +116,13 @@ def write_rows(path: Path, columns: Sequence[str], rows: Iterable[dict[str, Any]
 
 def episode_columns(env: str) -> list[str]:
     """The columns of episodes.csv for ``env``."""
-    return [*EPISODE_COLUMNS, *interaction_columns(env), "action_changes", "success"]
+    return [
+        *EPISODE_COLUMNS,
+        *interaction_columns(env),
+        "action_changes",
+        "success",
+        *EFFORT_COLUMNS,
+    ]
 
 
 def write_results(experiment: Experiment, results: Sequence[RunResult], out: Path) -> dict:

@@ -20,6 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from simulation.experiment import AlgorithmSpec, Experiment
+from simulation.preference_queries import effort, judged_teacher, preference_run
 
 # Streams of one run's seeds, so that training starts, evaluation starts, the agent and the
 # teacher never draw the same numbers.
@@ -204,6 +205,10 @@ def run_job(job: Job, progress: Progress | None = None) -> RunResult:
     agent = make_agent(spec.algorithm, env, spec.config, seed=seeds["agent"], episodes=episodes)
     kinds = ALGORITHMS[spec.algorithm].kinds
     teacher = build_teacher(experiment, spec, kinds)
+    teacher = judged_teacher(teacher, experiment.teacher_of(spec), experiment.env, agent)
+    queries = preference_run(
+        agent, experiment.env, experiment.teacher_of(spec), env, step_wait, seeds["teacher"]
+    )
     if teacher is not None:
         teacher.begin_run(seeds["teacher"])
         kinds = teacher.kinds
@@ -213,6 +218,8 @@ def run_job(job: Job, progress: Progress | None = None) -> RunResult:
     for i in range(episodes):
         if teacher is not None:
             teacher.begin_episode(i)
+        if queries is not None:
+            queries.begin_episode(i)
         episode = Episode(env, agent, kinds=kinds, interaction_limit=experiment.interaction_limit)
         t = run_episode(episode, teacher, step_wait, t0=t, seed=seeds["train"] + i)
         row: dict[str, Any] = {
@@ -225,6 +232,7 @@ def run_job(job: Job, progress: Progress | None = None) -> RunResult:
         row.update(interaction_counts(episode, names, study.veto))
         row["action_changes"] = action_changes([r.executed for r in episode.steps])
         row["success"] = episode.success
+        row.update(effort(row, None if queries is None else queries.after_episode(i, episode, t)))
         result.episodes.append(row)
         if progress is not None and ((i + 1) % report_every == 0 or i + 1 == episodes):
             progress.put(i + 1 - reported)

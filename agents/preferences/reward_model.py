@@ -171,7 +171,7 @@ class RewardEnsemble:
                     optimizer.zero_grad()
                     (loss + self.l2 * decay).backward()
                     optimizer.step()
-                    total += float(loss) * len(index)
+                    total += float(loss.detach()) * len(index)
             losses.append(total / n)
         self.n_updates += 1
         self.last_loss = float(np.mean(losses))
