@@ -116,11 +116,11 @@ class RewardEnsemble:
         self.bootstrap = np.concatenate([self.bootstrap, draws], axis=1)
         return True
 
-    def _batch(self, index: np.ndarray) -> dict[str, torch.Tensor]:
+    def _tensors(self) -> dict[str, Any]:
         # Clips may differ in length (an episode ended early): pad, and mask the padding.
-        chosen = [self.comparisons[i] for i in index]
+        chosen = self.comparisons
         length = max(max(c.query.left.steps, c.query.right.steps) for c in chosen)
-        out = {}
+        out: dict[str, Any] = {}
         for side in ("left", "right"):
             phis = np.zeros((len(chosen), length, self.n_features), np.float32)
             actions = np.zeros((len(chosen), length), np.int64)
@@ -151,6 +151,7 @@ class RewardEnsemble:
         n = len(self.comparisons)
         if n == 0:
             return float("nan")
+        data = self._tensors()
         losses = []
         for m, (net, optimizer) in enumerate(zip(self.nets, self.optimizers, strict=True)):
             weights = torch.tensor(self.bootstrap[m], dtype=torch.float32)
@@ -158,14 +159,13 @@ class RewardEnsemble:
                 order = self.rng.permutation(n)
                 total = 0.0
                 for start in range(0, n, self.batch_size):
-                    index = order[start : start + self.batch_size]
-                    batch = self._batch(index)
-                    delta = self._clip_returns(net, batch["left"]) - self._clip_returns(
-                        net, batch["right"]
-                    )
+                    index = torch.from_numpy(order[start : start + self.batch_size])
+                    left = tuple(x[index] for x in data["left"])
+                    right = tuple(x[index] for x in data["right"])
+                    delta = self._clip_returns(net, left) - self._clip_returns(net, right)
                     w = weights[index]
                     loss = functional.binary_cross_entropy_with_logits(
-                        delta, batch["target"], weight=w, reduction="sum"
+                        delta, data["target"][index], weight=w, reduction="sum"
                     ) / max(float(w.sum()), 1.0)
                     decay = sum((p * p).sum() for p in net.parameters())
                     optimizer.zero_grad()
