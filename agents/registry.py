@@ -226,6 +226,16 @@ ALGORITHMS = _algorithms(
         preferences="add",
     ),
     Algorithm(
+        "preference_tamer",
+        "Preference TAMER",
+        ("q", "f"),
+        {**TRACES, "channels": ["f"]},
+        "Sim TAMER on the learned reward: Q from r̂, F from feedback, w_F from feedback traces.",
+        fusions=("ab", "cs"),
+        thesis="3.1.4, 6.2",
+        preferences="replace",
+    ),
+    Algorithm(
         "coach",
         "COACH",
         ("f",),
