@@ -298,7 +298,7 @@ def resolve_config(
             # Another learner kind: its settings do not carry over, only the features do.
             cfg[ch] = {"kind": fixed, "features": cfg[ch]["features"]}
     if algo.preferences is not None:
-        from agents.preferences.learner import preference_config
+        from agents.preferences.settings import preference_config
 
         cfg["preferences"] = preference_config(algo.preferences, base["channels"]["f"]["features"])
     elif "preferences" in overrides:

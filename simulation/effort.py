@@ -11,6 +11,7 @@ resumes) the experiment and writes both.
 from __future__ import annotations
 
 import argparse
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -42,7 +43,11 @@ def effort_curve(
         smooth = smoothed(returns, window)
         curve = np.interp(grid, spent, smooth, left=smooth[0], right=np.nan)
         curves.append(curve)
-    return np.nanmean(np.array(curves), axis=0) if curves else np.full(grid.shape, np.nan)
+    if not curves:
+        return np.full(grid.shape, np.nan)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # no run spent that much: NaN
+        return np.nanmean(np.array(curves), axis=0)
 
 
 def effort_figure(

@@ -85,11 +85,6 @@ class PreferenceQ:
         self.model.load_state_dict(state["model"])
 
 
-def preference_config(reward: str, feedback_features: dict[str, Any]) -> dict[str, Any]:
-    """The default ``preferences`` table of an algorithm that uses r̂ by ``reward``."""
-    return PreferenceSettings(reward=reward, features=feedback_features).to_config()  # type: ignore[arg-type]
-
-
 def preference_channel(
     channel: Any, cfg: dict[str, Any], observation_space: spaces.Space, n_actions: int, seed: int
 ) -> Any:

@@ -31,9 +31,9 @@ from torch.nn import functional
 
 from agents.networks import build_mlp, make_adam
 from agents.preferences.clips import Comparison, Query
+from agents.preferences.settings import MODEL_KINDS
 
 ModelKind = Literal["linear", "deep"]
-MODEL_KINDS: tuple[ModelKind, ...] = ("linear", "deep")
 
 
 def bradley_terry(left_return: np.ndarray, right_return: np.ndarray) -> np.ndarray:

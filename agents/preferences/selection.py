@@ -15,9 +15,9 @@ import numpy as np
 
 from agents.preferences.clips import Clip
 from agents.preferences.reward_model import RewardEnsemble
+from agents.preferences.settings import SELECTIONS
 
 Selection = Literal["random", "disagreement"]
-SELECTIONS: tuple[Selection, ...] = ("random", "disagreement")
 
 
 def draw_clip(episodes: Sequence[Sequence[Clip]], rng: np.random.Generator) -> Clip:

@@ -10,9 +10,10 @@ import difflib
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
 
-from agents.preferences.reward_model import MODEL_KINDS
-from agents.preferences.selection import SELECTIONS
-
+MODEL_KINDS = ("linear", "deep")
+"""The kinds of reward model: weights and a bias per action, or a small network."""
+SELECTIONS = ("random", "disagreement")
+"""How a query's pair is chosen (agents.preferences.selection)."""
 RewardUse = Literal["replace", "add"]
 WHEN = ("between", "countdown")
 
@@ -38,9 +39,9 @@ class PreferenceSettings:
     """Models in the ensemble."""
     lr: float = 0.01
     """Adam step size of the reward models."""
-    epochs: int = 30
+    epochs: int = 10
     """Passes over the answers each time answers arrive."""
-    batch_size: int = 32
+    batch_size: int = 64
     """Answers per gradient step."""
     l2: float = 1e-3
     """Weight decay of the reward models."""
@@ -122,3 +123,8 @@ class PreferenceSettings:
             "l2": self.l2,
             "hidden": self.hidden,
         }
+
+
+def preference_config(reward: str, feedback_features: dict[str, Any]) -> dict[str, Any]:
+    """The default ``preferences`` table of an algorithm that uses r̂ by ``reward``."""
+    return PreferenceSettings(reward=reward, features=feedback_features).to_config()  # type: ignore[arg-type]
