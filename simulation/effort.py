@@ -11,7 +11,6 @@ resumes) the experiment and writes both.
 from __future__ import annotations
 
 import argparse
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,8 +32,8 @@ def effort_curve(
 ) -> np.ndarray:
     """Mean over runs of the (smoothed) return against cumulative ``column``, on ``grid``.
 
-    Beyond a run's total effort the curve is undefined (NaN): a run that spent less is not
-    extrapolated.
+    Beyond a run's total effort its curve is undefined (NaN), and so is the mean: the curve
+    ends where the run that spent least ends, rather than average fewer runs further on.
     """
     curves = []
     for r in results:
@@ -45,9 +44,7 @@ def effort_curve(
         curves.append(curve)
     if not curves:
         return np.full(grid.shape, np.nan)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)  # no run spent that much: NaN
-        return np.nanmean(np.array(curves), axis=0)
+    return np.mean(np.array(curves), axis=0)
 
 
 def effort_figure(
@@ -74,14 +71,23 @@ def effort_figure(
                 grid = np.arange(n, dtype=np.float64)
                 returns = np.array([[row["return"] for row in r.episodes] for r in rs])
                 mean = np.mean([smoothed(x, window) for x in returns], axis=0)
-                ax.plot(grid + 1, mean, label=f"{label} ({len(rs)} runs)", **line_style(i))
+                ax.plot(
+                    grid + 1,
+                    mean,
+                    label=f"{label} ({len(rs)} runs)",
+                    markersize=4,
+                    markevery=max(1, n // 10),
+                    **line_style(i),
+                )
         else:
             top = max(sum(row[column] for row in r.episodes) for rs in grouped.values() for r in rs)
             grid = np.linspace(0, max(top, 1.0), 200)
             for i, (label, rs) in enumerate(grouped.items()):
                 if all(sum(row[column] for row in r.episodes) == 0 for r in rs):
                     continue  # no human input: nothing to draw against effort
-                ax.plot(grid, effort_curve(rs, column, grid, window), label=label, **line_style(i))
+                curve = effort_curve(rs, column, grid, window)
+                style = dict(markersize=4, markevery=20, **line_style(i))
+                ax.plot(grid, curve, label=label, **style)
         ax.set_xlabel(xlabel)
         ax.set_ylabel(f"episodic return (mean of the last {window} episodes)")
         ax.grid(alpha=0.3)
