@@ -142,3 +142,24 @@ def test_registry_configs_of_the_preference_algorithms():
         make_agent("preference", "gridworld", {"preferences": {"budgt": 3}})
     with pytest.raises(ValueError, match="preferences.selection: expected"):
         make_agent("preference", "gridworld", {"preferences": {"selection": "best"}})
+
+
+def test_the_deep_reward_model_learns_the_answers_too():
+    seed = int(np.random.SeedSequence().entropy % 2**31)
+    print("seed", seed)
+    rng = np.random.default_rng(seed)
+    w, random_clip, true_return = linear_task(rng, n_features=3, n_actions=2, steps=5)
+    model = RewardEnsemble(3, 2, kind="deep", hidden=(16,), seed=seed, epochs=40, lr=0.02)
+    held_out = [(random_clip(1000 + i), random_clip(2000 + i)) for i in range(100)]
+    for i in range(100):
+        left, right = random_clip(2 * i), random_clip(2 * i + 1)
+        better = Answer.LEFT if true_return(left) > true_return(right) else Answer.RIGHT
+        model.add(Comparison(Query(i, left, right), better))
+    model.train()
+    agree = [
+        (model.preference_probabilities(Query(0, a, b)).mean() > 0.5)
+        == (true_return(a) > true_return(b))
+        for a, b in held_out
+    ]
+    # Comparisons of the true linear reward are learnable: well above chance on new pairs.
+    assert np.mean(agree) >= 0.8
