@@ -30,6 +30,11 @@ COMMANDS: list[Command] = [
         "coachable.simulate_command",
     ),
     (
+        "simulate-study",
+        "run a thesis user study with simulated participants; write data, figures, tests",
+        "coachable.user_study_command",
+    ),
+    (
         "sweep",
         "grid search over hyperparameters; report the best setting per algorithm",
         "coachable.sweep_command",

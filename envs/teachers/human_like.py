@@ -66,6 +66,13 @@ class HumanModel:
     fatigue_floor: float = 0.2
     """Fraction of the first episode's rate that remains however tired (participants never
     stopped entirely, 5.3.2)."""
+    session_fatigue: float = 0.0
+    """Fall of the rate per episode of the whole session, which a new run does not undo: a
+    participant who already trained for E episodes (``session_episode``) starts at
+    (1 - session_fatigue)^E of the rate; both falls multiply, floored by ``fatigue_floor``."""
+    session_episode: int = 0
+    """Episodes the participant trained earlier in the session, in other runs and conditions
+    (a user study's runner sets it; 0 for a run on its own)."""
     drift: float = 0.0
     """Probability, at the start of each episode after the first, of switching for the rest of
     the run from the oracle's rule to ``drift_strategy``."""
@@ -94,7 +101,7 @@ class HumanModel:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.delay_sigma < 0:
             raise ValueError(f"delay_sigma must be >= 0, got {self.delay_sigma}")
-        for name in ("error", "sparsity", "fatigue", "fatigue_floor", "drift"):
+        for name in ("error", "sparsity", "fatigue", "fatigue_floor", "session_fatigue", "drift"):
             value = getattr(self, name)
             if value is not None and not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {value}")
@@ -103,7 +110,7 @@ class HumanModel:
                 f"unknown drift_strategy {self.drift_strategy!r}; "
                 f"expected one of {DRIFT_STRATEGIES}"
             )
-        for name in ("drift_action", "budget"):
+        for name in ("drift_action", "budget", "session_episode"):
             value = getattr(self, name)
             if value is not None and (not isinstance(value, int) or value < 0):
                 raise ValueError(f"{name} must be None or an integer >= 0, got {value!r}")
@@ -151,9 +158,18 @@ def reaction_delays(model: HumanModel, rng: np.random.Generator, n: int) -> np.n
     return np.clip(raw, model.delay_min, model.delay_max)
 
 
-def fatigued_probability(probability: float, fatigue: float, floor: float, episode: int) -> float:
-    """The interaction rate in ``episode``: p * max((1 - fatigue)^episode, floor)."""
-    return probability * max((1.0 - fatigue) ** episode, floor)
+def fatigued_probability(
+    probability: float,
+    fatigue: float,
+    floor: float,
+    episode: int,
+    session_fatigue: float = 0.0,
+    session_episode: int = 0,
+) -> float:
+    """The interaction rate in ``episode`` of a run that starts ``session_episode`` episodes
+    into the session: p * max((1 - fatigue)^e * (1 - session_fatigue)^(E + e), floor)."""
+    tired = (1.0 - fatigue) ** episode * (1.0 - session_fatigue) ** (session_episode + episode)
+    return probability * max(tired, floor)
 
 
 def number_of_actions(env: Any) -> int:
@@ -219,7 +235,12 @@ class HumanLikeTeacher:
         """This episode's probability of interacting at a step, per kind."""
         model = self.model
         return fatigued_probability(
-            self.probability, model.fatigue, model.fatigue_floor, self._episode
+            self.probability,
+            model.fatigue,
+            model.fatigue_floor,
+            self._episode,
+            model.session_fatigue,
+            model.session_episode,
         )
 
     def begin_run(self, seed: int | None) -> None:
