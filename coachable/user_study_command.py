@@ -27,6 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, help="training episodes per run")
     parser.add_argument("--eval-episodes", type=int, help="evaluation episodes per trained model")
     parser.add_argument(
+        "--seed", type=int, help="the study's seed: other participants, start states and draws"
+    )
+    parser.add_argument(
         "--backend", choices=BACKENDS, default="local", help="where participants run"
     )
     parser.add_argument("--address", help="Ray cluster address for --backend ray")
@@ -99,7 +102,7 @@ def run(args: argparse.Namespace) -> int:
     from simulation.user_study import load_study
 
     study = load_study(args.file).with_budget(
-        args.participants, args.runs, args.episodes, args.eval_episodes
+        args.participants, args.runs, args.episodes, args.eval_episodes, args.seed
     )
     content, computed, reused = run_study(
         study,
@@ -112,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         fresh=args.fresh,
     )
     print(
-        f"{study.name}: {counted(study.participants, 'participants')}, "
+        f"{study.name} (seed {study.seed}): {counted(study.participants, 'participants')}, "
         f"{counted(computed, 'runs')} computed, {reused} reused from {args.out}",
         file=sys.stderr,
     )

@@ -148,15 +148,23 @@ class UserStudy:
         runs: int | None = None,
         episodes: int | None = None,
         eval_episodes: int | None = None,
+        seed: int | None = None,
     ) -> UserStudy:
-        """The same study with fewer (or more) participants, runs or episodes (command line)."""
+        """The same study with other participants, runs, episodes or seed (command line)."""
         if participants is not None:
             _check_positive(self.source, "participants", participants)
-        conditions = tuple(c.with_budget(runs, episodes, eval_episodes) for c in self.conditions)
+        if seed is not None:
+            _check_positive(self.source, "seed", seed, zero=True)
+        seed = self.seed if seed is None else seed
+        conditions = tuple(
+            dataclasses.replace(c.with_budget(runs, episodes, eval_episodes), seed=seed)
+            for c in self.conditions
+        )
         return dataclasses.replace(
             self,
             conditions=conditions,
             participants=self.participants if participants is None else participants,
+            seed=seed,
         )
 
 

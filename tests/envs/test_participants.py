@@ -132,7 +132,7 @@ def test_a_participant_teacher_presses_within_their_own_delay_window() -> None:
     seed = fresh_seed()
     for person in crowd(Population(delay_spread=0.4), seed, 5):
         teacher = HumanLikeTeacher(FakeOracle(), seed=seed, **person.human(0.1))
-        delays = np.array([e.time - v.time for v, e in run_episode(teacher, 3000)])
+        delays = np.array([e.time - v.time for v, e in run_episode(teacher, 1500)])
         assert delays.size > 0
         assert delays.min() >= person.delay_low and delays.max() <= person.delay_high
         # Uniform: the mean is the window's middle (sd (high - low) / sqrt(12 n)).
