@@ -62,13 +62,18 @@ def run_measures(result: RunResult) -> dict[str, float | None]:
 
 
 def mean_interval(values: Sequence[float]) -> dict[str, Any]:
-    """Mean, the Gaussian 95 % interval over the values (None for fewer than two), and n."""
+    """Mean, the Gaussian 95 % interval over the values (None for fewer than two), and n.
+
+    The interval is clipped to the range of the values, as the learning curves' band is
+    (simulation.plots): with five runs the Gaussian interval of a success rate reaches below 0.
+    """
     x = np.asarray(values, dtype=np.float64)
     mean = float(x.mean())
     if x.size < 2:
         return {"mean": mean, "ci95": None, "n": int(x.size)}
     half = Z95 * float(x.std(ddof=1)) / math.sqrt(x.size)
-    return {"mean": mean, "ci95": [mean - half, mean + half], "n": int(x.size)}
+    low, high = max(mean - half, float(x.min())), min(mean + half, float(x.max()))
+    return {"mean": mean, "ci95": [low, high], "n": int(x.size)}
 
 
 def by_condition(results: Sequence[RunResult]) -> dict[str, dict[int, RunResult]]:

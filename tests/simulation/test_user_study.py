@@ -11,13 +11,14 @@ import dataclasses
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from coachable.cli import main
 from simulation.experiment import ExperimentError, load_experiment
 from simulation.results import read_csv
 from simulation.runner import RunResult, jobs_of, run_job
-from simulation.study_results import run_test
+from simulation.study_results import mean_interval, run_test
 from simulation.user_study import (
     StudyTest,
     load_study,
@@ -194,3 +195,11 @@ def test_with_the_oracle_the_taxi_pace_changes_nothing() -> None:
 def test_bad_study_files_name_the_key(change: dict, message: str) -> None:
     with pytest.raises(ExperimentError, match=message):
         study_from_dict(minimal(**change), source="study.toml")
+
+
+def test_interval_is_gaussian_but_stays_within_the_runs_values() -> None:
+    # Five runs, one success in five: mean 0.2, half-width 1.96 * 0.447 / sqrt(5) = 0.392.
+    entry = mean_interval([0.0, 0.0, 0.0, 0.0, 1.0])
+    assert entry["mean"] == pytest.approx(0.2)
+    assert entry["ci95"] == pytest.approx([0.0, 0.2 + 1.959964 * np.sqrt(0.2) / np.sqrt(5)])
+    assert mean_interval([3.0])["ci95"] is None
