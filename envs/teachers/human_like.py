@@ -58,6 +58,9 @@ class HumanModel:
     """Lognormal and gamma laws: delays above this are lowered to it (seconds)."""
     error: float = 0.0
     """Probability that an interaction is a slip: feedback flipped, advice of another action."""
+    feedback_error: float | None = None
+    """Probability that a feedback is a slip, when judging an action is harder than naming one
+    (5.3.2: "two displays to watch"); None: ``error``."""
     sparsity: float | None = None
     """Probability of interacting at a step, per kind; overrides the oracle's default and the
     teacher's probability when given."""
@@ -101,7 +104,15 @@ class HumanModel:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
         if self.delay_sigma < 0:
             raise ValueError(f"delay_sigma must be >= 0, got {self.delay_sigma}")
-        for name in ("error", "sparsity", "fatigue", "fatigue_floor", "session_fatigue", "drift"):
+        for name in (
+            "error",
+            "feedback_error",
+            "sparsity",
+            "fatigue",
+            "fatigue_floor",
+            "session_fatigue",
+            "drift",
+        ):
             value = getattr(self, name)
             if value is not None and not 0.0 <= value <= 1.0:
                 raise ValueError(f"{name} must lie in [0, 1], got {value}")
@@ -285,7 +296,11 @@ class HumanLikeTeacher:
         self, env: Any, view: StepView, kind: InteractionKind, time: float, slip: np.ndarray
     ) -> Interaction | None:
         """One interaction by the current strategy, perhaps a slip; None when it stays silent."""
-        slipped = slip[0] < self.model.error
+        model = self.model
+        error = model.error
+        if kind == "feedback" and model.feedback_error is not None:
+            error = model.feedback_error
+        slipped = slip[0] < error
         if kind == "feedback":
             value = self._feedback(env, view)
             if value is None:

@@ -49,6 +49,9 @@ class Population:
     """The typical participant's probability that an interaction is a slip."""
     error_spread: float = 0.5
     """Standard deviation of the logarithm of a participant's slip probability."""
+    feedback_error: float | None = None
+    """The typical participant's slip probability for feedback, if it differs from ``error``
+    (scaled by the same factor of the participant); None: ``error``."""
     drift: float = 0.05
     """The typical participant's probability per episode of drifting to another strategy."""
     drift_spread: float = 1.0
@@ -75,8 +78,17 @@ class Population:
         for name in ("rate_spread", "delay_spread", "error_spread", "drift_spread"):
             if getattr(self, name) < 0:
                 raise ValueError(f"participants.{name} must be >= 0, got {getattr(self, name)}")
-        for name in ("error", "drift", "lazy_share", "fatigue", "session_fatigue", "fatigue_floor"):
-            if not 0.0 <= getattr(self, name) <= 1.0:
+        for name in (
+            "error",
+            "feedback_error",
+            "drift",
+            "lazy_share",
+            "fatigue",
+            "session_fatigue",
+            "fatigue_floor",
+        ):
+            value = getattr(self, name)
+            if value is not None and not 0.0 <= value <= 1.0:
                 raise ValueError(
                     f"participants.{name} must lie in [0, 1], got {getattr(self, name)}"
                 )
@@ -109,6 +121,9 @@ class Population:
             delay_low=float(self.delay_low * delay),
             delay_high=float(self.delay_high * delay),
             error=float(min(self.error * error, 1.0)),
+            feedback_error=None
+            if self.feedback_error is None
+            else float(min(self.feedback_error * error, 1.0)),
             drift=float(min(self.drift * drift, 1.0)),
             drift_strategy="lazy" if lazy else "favourite",
             population=self,
@@ -127,6 +142,7 @@ class Participant:
     drift: float
     drift_strategy: Strategy
     population: Population
+    feedback_error: float | None = None
 
     def __post_init__(self) -> None:
         if self.drift_strategy not in DRIFT_STRATEGIES:
@@ -140,7 +156,7 @@ class Participant:
         """The HumanModel settings of this participant's teacher for a run at ``step_wait``
         seconds a step that starts ``session_episode`` episodes into their session."""
         population = self.population
-        return {
+        settings: dict[str, Any] = {
             "delay": "uniform",
             "delay_low": self.delay_low,
             "delay_high": self.delay_high,
@@ -153,3 +169,6 @@ class Participant:
             "drift": self.drift,
             "drift_strategy": self.drift_strategy,
         }
+        if self.feedback_error is not None:
+            settings["feedback_error"] = self.feedback_error
+        return settings

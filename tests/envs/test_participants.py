@@ -146,3 +146,23 @@ def test_unknown_population_setting_is_named() -> None:
         Population.from_settings({"rate_sprad": 0.3})
     with pytest.raises(ValueError, match="lazy_share must lie in"):
         Population(lazy_share=1.5)
+
+
+def test_feedback_may_slip_more_often_than_advice() -> None:
+    seed = fresh_seed()
+    n = 20_000
+    for kind, expected in (("feedback", 0.3), ("advice", 0.05)):
+        teacher = HumanLikeTeacher(
+            FakeOracle(), kinds=kind, sparsity=1.0, error=0.05, feedback_error=0.3, seed=seed
+        )
+        pairs = run_episode(teacher, n)
+        if kind == "feedback":
+            truth = [1 if v.planned_action == v.state % 4 else -1 for v, _ in pairs]
+            wrong = np.mean([e.value != t for (_, e), t in zip(pairs, truth, strict=True)])
+        else:
+            wrong = np.mean([e.action != v.state % 4 for v, e in pairs])
+        assert wrong == pytest.approx(expected, abs=5 * sigma(expected, n))
+    person = Population(error=0.01, feedback_error=0.02).draw(0, seed)
+    assert person.feedback_error == pytest.approx(2 * person.error)
+    assert person.human(0.1)["feedback_error"] == person.feedback_error
+    assert "feedback_error" not in Population().draw(0, seed).human(0.1)
