@@ -349,14 +349,6 @@ def load_study(path: str | Path) -> UserStudy:
     return study_from_dict(data, source=str(path))
 
 
-def is_user_study(path: str | Path) -> bool:
-    """Whether the TOML file at ``path`` is a user study (it has ``[[conditions]]``)."""
-    try:
-        return "conditions" in tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError):
-        return False
-
-
 __all__ = [
     "ParticipantJob",
     "SessionResult",
