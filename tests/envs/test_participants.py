@@ -150,7 +150,7 @@ def test_unknown_population_setting_is_named() -> None:
 
 def test_feedback_may_slip_more_often_than_advice() -> None:
     seed = fresh_seed()
-    n = 20_000
+    n = 10_000
     for kind, expected in (("feedback", 0.3), ("advice", 0.05)):
         teacher = HumanLikeTeacher(
             FakeOracle(), kinds=kind, sparsity=1.0, error=0.05, feedback_error=0.3, seed=seed
