@@ -59,7 +59,7 @@ MEASURES = (
     "eval_success",
     "interactions",
 )
-"""What a study reports per condition (simulation.study_report says how each is computed)."""
+"""What a study reports per condition (simulation.study_results says how each is computed)."""
 
 _STUDY = {
     "title",
