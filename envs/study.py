@@ -56,6 +56,27 @@ class StudyInfo:
         default_factory=lambda: {"good": ("ArrowUp", "+"), "bad": ("ArrowDown", "-")}
     )
     """``KeyboardEvent.key`` values for good and bad feedback."""
+    success: str | None = None
+    """The rule that tells an episode of a gymnasium env succeeded, e.g. ``"reward>0"`` or
+    ``"terminated"`` (``envs.success``); None for the thesis's envs, which say so themselves."""
+    action_values: tuple[tuple[float, ...], ...] | None = None
+    """For a discretised continuous action space: the continuous action each action stands for
+    (one value per dimension), so stored data maps back to what the env executed."""
+    features: dict[str, Any] | None = None
+    """A feature configuration (``agents.features``) the linear learners use instead of the
+    one chosen from the observation space."""
+    deep_features: dict[str, Any] | None = None
+    """A feature configuration the deep learners use instead of the chosen one."""
+    observation_low: tuple[float, ...] | None = None
+    """Lower ends of the (flattened) observation's ranges for features; None: from the space,
+    and for unbounded dimensions from a short random rollout."""
+    observation_high: tuple[float, ...] | None = None
+    """Upper ends of the observation's ranges, as ``observation_low``."""
+
+    @property
+    def n_actions(self) -> int:
+        """How many actions a participant can advise."""
+        return len(self.actions)
 
     def action_index(self, name: str) -> int:
         """The index of the action called ``name``; ValueError names the valid ones."""
