@@ -108,13 +108,35 @@ ALGORITHM_DEFAULTS: dict[tuple[str, str], dict[str, Any]] = {
 """What the thesis set for one algorithm on one environment, over the env's defaults."""
 
 
-def env_defaults(env: str) -> dict[str, Any]:
-    """The defaults of ``env``; the error lists the known environments."""
-    if env not in ENV_DEFAULTS:
-        raise ValueError(f"no defaults for environment {env!r}; known: {', '.join(ENV_DEFAULTS)}")
-    return copy.deepcopy(ENV_DEFAULTS[env])
+def env_defaults(env: Any) -> dict[str, Any]:
+    """The defaults of ``env`` (a name, a gymnasium id or an ``envs.EnvSpec``): the thesis's for
+    its four envs, else chosen from the env's spaces (``agents/space_defaults.py``)."""
+    name = env if isinstance(env, str) else env.env
+    if name in ENV_DEFAULTS:
+        return copy.deepcopy(ENV_DEFAULTS[name])
+    from agents.space_defaults import space_env_defaults
+    from envs import resolve_env
+
+    return space_env_defaults(resolve_env(env))
 
 
-def algorithm_defaults(env: str, algorithm: str) -> dict[str, Any]:
-    """The thesis's settings of ``algorithm`` on ``env`` (empty when it set nothing special)."""
-    return copy.deepcopy(ALGORITHM_DEFAULTS.get((env, algorithm), {}))
+def algorithm_defaults(env: Any, algorithm: str) -> dict[str, Any]:
+    """The thesis's settings of ``algorithm`` on ``env`` (empty when it set nothing special);
+    on other envs the space defaults' (``agents.space_defaults``)."""
+    name = env if isinstance(env, str) else env.env
+    if name not in ENV_DEFAULTS:
+        from agents.space_defaults import space_algorithm_defaults
+
+        return space_algorithm_defaults(name, algorithm)
+    return copy.deepcopy(ALGORITHM_DEFAULTS.get((name, algorithm), {}))
+
+
+def channel_defaults(base: dict[str, Any], channel: str, kind: str) -> dict[str, Any]:
+    """Settings of learner ``kind`` in ``channel`` where the env's default is another kind: on
+    the thesis's envs only the features carry over; on any other env the features fit the
+    kind (``agents.space_defaults.learner_defaults``)."""
+    if "deep" in base:
+        from agents.space_defaults import learner_defaults
+
+        return learner_defaults(base, channel, kind)
+    return {"kind": kind, "features": base["channels"][channel]["features"]}

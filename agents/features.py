@@ -1,4 +1,5 @@
-"""Feature representations of environment states (thesis 3, 5.2): one-hot, RBFs, tile coding.
+"""Feature representations of environment states (thesis 3, 5.2): one-hot, RBFs, tile coding,
+hashed tile coding for many dimensions, and frames for convolutional networks.
 
 Every class here implements ``agents.base.Features``: ``n_features`` and ``phi = features(state)``,
 a 1-D float64 vector that encodes the state only; the models keep one row of weights per action
@@ -176,6 +177,98 @@ class TileCoding:
         return phi
 
 
+_HASH_MULTIPLIERS = np.random.default_rng(0x7115).integers(1, 2**62, size=4097, dtype=np.int64)
+"""Fixed odd multipliers of the tile hash, one per dimension and one for the tiling: the same
+tile gets the same index in every process and on every machine."""
+
+
+class HashedTiles:
+    """Tile coding whose tiles are hashed into ``size`` features (tiles3, Sutton & Barto 9.5.4).
+
+    The tilings are those of :class:`TileCoding`, but a tile's index is a hash of its tiling and
+    its coordinates modulo ``size``, so the vector stays ``size`` long however many dimensions
+    the state has (Acrobot's six do not mean 9**6 tiles per tiling). Distant tiles may share a
+    feature; with ``size`` well above the tiles a task visits that rarely matters. Exactly
+    ``n_tilings`` entries are added per state (a collision between two of its own tiles gives an
+    entry of 2), so ``constant_sum`` is ``n_tilings``.
+    """
+
+    def __init__(
+        self,
+        low: Any,
+        high: Any,
+        n_tilings: int,
+        tiles_per_dim: int | Sequence[int],
+        size: int = 4096,
+        offsets: Literal["asymmetric", "uniform"] = "asymmetric",
+    ) -> None:
+        self.grid = TileCoding(low, high, n_tilings, tiles_per_dim, offsets)
+        if size < 1:
+            raise ValueError(f"size must be at least 1, got {size}")
+        d = self.grid.low.size
+        if d + 1 > _HASH_MULTIPLIERS.size:
+            raise ValueError(f"hashed tiles take at most {_HASH_MULTIPLIERS.size - 1} dimensions")
+        self.n_tilings = self.grid.n_tilings
+        self.size = int(size)
+        self.n_features = self.size
+        self._mult = _HASH_MULTIPLIERS[:d] | 1
+        self._tiling_salt = np.arange(self.n_tilings, dtype=np.int64) * _HASH_MULTIPLIERS[d]
+        self.constant_sum: float | None = float(self.n_tilings)
+
+    def active(self, state: Any) -> np.ndarray:
+        """The hashed index of each tiling's active tile, in tiling order."""
+        g = self.grid
+        scaled = (np.asarray(state, dtype=np.float64).reshape(-1) - g.low) * g._per_width
+        scaled = np.minimum(np.maximum(scaled, 0.0), g._side_max)
+        coords = (scaled + g.offsets).astype(np.int64)
+        with np.errstate(over="ignore"):
+            h = (coords * self._mult).sum(axis=1) + self._tiling_salt
+            h ^= h >> 31  # mix the high bits into the low ones the modulo keeps
+            h *= np.int64(0x5BD1E995)
+            h ^= h >> 29
+        return np.mod(h, self.size)
+
+    def __call__(self, state: Any) -> np.ndarray:
+        phi = np.zeros(self.n_features)
+        np.add.at(phi, self.active(state), 1.0)
+        return phi
+
+
+class ImageFeatures:
+    """A frame for a convolutional network: resized, optionally grey, scaled to [0, 1].
+
+    The vector is the picture in (channel, row, column) order, flattened; ``shape`` gives the
+    network the picture's shape back. Mnih et al. (2015) fed 84×84 grey frames.
+    """
+
+    def __init__(self, size: Sequence[int] = (84, 84), grey: bool = True) -> None:
+        height, width = (int(v) for v in size)
+        if height < 8 or width < 8:
+            raise ValueError(f"image size must be at least 8×8 pixels, got {size}")
+        self.height, self.width, self.grey = height, width, bool(grey)
+        channels = 1 if self.grey else 3
+        self.shape = (channels, height, width)
+        self.n_features = channels * height * width
+        self.constant_sum: float | None = None
+
+    def __call__(self, state: Any) -> np.ndarray:
+        from PIL import Image
+
+        frame = np.asarray(state, dtype=np.uint8)
+        if frame.ndim == 2:
+            frame = frame[:, :, None]
+        if frame.shape[2] == 1:
+            frame = np.repeat(frame, 3, axis=2)
+        image = Image.fromarray(np.ascontiguousarray(frame[:, :, :3]))
+        image = image.convert("L" if self.grey else "RGB").resize(
+            (self.width, self.height), Image.BILINEAR
+        )
+        pixels = np.asarray(image, dtype=np.float64) / 255.0
+        if self.grey:
+            return pixels.reshape(-1)
+        return pixels.transpose(2, 0, 1).reshape(-1)
+
+
 class Identity:
     """The raw state as a float vector, for networks that learn their own features."""
 
@@ -246,12 +339,14 @@ _KEYS: dict[str, set[str]] = {
     "onehot": {"dims"},
     "rbf": {"centres", "width", "normalise", "dims", "low", "high"},
     "tiles": {"tilings", "tiles", "offsets", "dims", "low", "high"},
+    "hashed": {"tilings", "tiles", "size", "offsets", "dims", "low", "high"},
+    "image": {"size", "grey"},
     "identity": {"dims"},
     "normalised": {"dims", "low", "high"},
     "product": {"parts"},
     "concat": {"parts"},
 }
-_REQUIRED: dict[str, set[str]] = {"tiles": {"tilings", "tiles"}}
+_REQUIRED: dict[str, set[str]] = {"tiles": {"tilings", "tiles"}, "hashed": {"tilings", "tiles"}}
 
 
 def _space_bounds(space: spaces.Space) -> tuple[np.ndarray, np.ndarray]:
@@ -292,7 +387,9 @@ def features_from_config(cfg: dict, observation_space: spaces.Space) -> Any:
 
     Kinds and their keys: ``onehot``; ``rbf`` (``centres`` per dimension, by default one per
     value of a discrete space; ``width``; ``normalise``); ``tiles``
-    (``tilings``, ``tiles``, ``offsets``); ``identity``; ``normalised``; ``product`` and
+    (``tilings``, ``tiles``, ``offsets``); ``hashed`` (tiles hashed into ``size`` features, for
+    six or more dimensions); ``image`` (``size`` [height, width], ``grey``: a frame for a
+    convolutional network); ``identity``; ``normalised``; ``product`` and
     ``concat`` (``parts``: a list of configs; a product of more than two parts nests left to
     right). Every non-composite kind takes ``dims`` (the state dimensions it sees) and the
     box kinds take ``low``/``high`` to override the space's bounds (needed for unbounded Boxes).
@@ -310,6 +407,16 @@ def features_from_config(cfg: dict, observation_space: spaces.Space) -> Any:
         for part in built[1:]:
             result = Product(result, part)
         return result
+    if kind == "image":
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) not in (
+            2,
+            3,
+        ):
+            raise ValueError(
+                f"feature kind 'image' needs a picture (a Box of shape H×W or H×W×C), got "
+                f"{observation_space}"
+            )
+        return ImageFeatures(cfg.get("size", (84, 84)), cfg.get("grey", True))
 
     low, high = _space_bounds(observation_space)
     dims = cfg.get("dims")
@@ -341,6 +448,15 @@ def features_from_config(cfg: dict, observation_space: spaces.Space) -> Any:
     elif kind == "tiles":
         inner = TileCoding(
             low, high, cfg["tilings"], cfg["tiles"], offsets=cfg.get("offsets", "asymmetric")
+        )
+    elif kind == "hashed":
+        inner = HashedTiles(
+            low,
+            high,
+            cfg["tilings"],
+            cfg["tiles"],
+            size=cfg.get("size", 4096),
+            offsets=cfg.get("offsets", "asymmetric"),
         )
     elif kind == "identity":
         inner = Identity(low.size)

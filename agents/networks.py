@@ -80,6 +80,99 @@ class MLP(nn.Module):
         return self.layers(phi)
 
 
+def conv_layers(height: int, width: int) -> tuple[tuple[int, int, int], ...]:
+    """(channels, kernel, stride) of each convolution for a frame of ``height`` × ``width``.
+
+    The DQN of Mnih et al. (2015) (32 8×8/4, 64 4×4/2, 64 3×3/1) for frames of 36 pixels and
+    more; smaller frames, where its first kernel would not fit, get two 3×3 convolutions of
+    stride 1 (16 and 32 channels).
+    """
+    if min(height, width) >= 36:
+        return ((32, 8, 4), (64, 4, 2), (64, 3, 1))
+    if min(height, width) >= 5:
+        return ((16, 3, 1), (32, 3, 1))
+    return ((16, 1, 1),)
+
+
+class ConvNet(nn.Module):
+    """Convolutions over a frame, then a fully connected network to one value per action.
+
+    The input is the flat vector of ``agents.features.ImageFeatures`` (channel, row, column
+    order); ``image_shape`` is its (channels, height, width). ``hidden`` are the sizes of the
+    fully connected layers after the convolutions (Mnih et al.: one of 512).
+    """
+
+    def __init__(
+        self,
+        image_shape: Sequence[int],
+        n_actions: int,
+        hidden: Sequence[int] = (256,),
+        activation: str = "relu",
+        generator: torch.Generator | None = None,
+        device: str | torch.device = "cpu",
+    ) -> None:
+        super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}, got {activation!r}")
+        channels, height, width = (int(v) for v in image_shape)
+        self.image_shape = (channels, height, width)
+        self.n_inputs = channels * height * width
+        self.n_actions = n_actions
+        self.hidden = tuple(hidden)
+        self.activation = activation
+        convs: list[nn.Module] = []
+        c, h, w = channels, height, width
+        for out, kernel, stride in conv_layers(height, width):
+            convs += [
+                nn.utils.skip_init(nn.Conv2d, c, out, kernel, stride),
+                ACTIVATIONS[activation](),
+            ]
+            c, h, w = out, (h - kernel) // stride + 1, (w - kernel) // stride + 1
+        self.convs = nn.Sequential(*convs, nn.Flatten())
+        self.head = MLP(c * h * w, n_actions, self.hidden, activation, generator, device)
+        self.reset_parameters(generator)
+        self.to(device)
+
+    def reset_parameters(self, generator: torch.Generator | None = None) -> None:
+        """Torch's default init, U(+-1/sqrt(fan_in)), drawn from ``generator``."""
+        with torch.no_grad():
+            for layer in self.convs:
+                if isinstance(layer, nn.Conv2d):
+                    fan_in = layer.in_channels * layer.kernel_size[0] * layer.kernel_size[1]
+                    bound = 1.0 / math.sqrt(fan_in)
+                    layer.weight.uniform_(-bound, bound, generator=generator)
+                    layer.bias.uniform_(-bound, bound, generator=generator)
+        self.head.reset_parameters(generator)
+
+    def forward(self, phi: torch.Tensor) -> torch.Tensor:
+        """Values of every action for a batch (or a single flat frame)."""
+        single = phi.dim() == 1
+        frames = phi.reshape(-1, *self.image_shape)
+        out = self.head(self.convs(frames))
+        return out[0] if single else out
+
+
+def make_network(
+    n_inputs: int,
+    n_actions: int,
+    hidden: Sequence[int],
+    activation: str,
+    generator: torch.Generator | None,
+    device: str | torch.device = "cpu",
+    image_shape: Sequence[int] | None = None,
+) -> nn.Module:
+    """An :class:`MLP`, or a :class:`ConvNet` when the features are frames (``image_shape``)."""
+    if image_shape is None:
+        return MLP(n_inputs, n_actions, hidden, activation, generator, device)
+    network = ConvNet(image_shape, n_actions, hidden, activation, generator, device)
+    if network.n_inputs != n_inputs:
+        raise ValueError(
+            f"image_shape {tuple(image_shape)} holds {network.n_inputs} values, "
+            f"but the features have {n_inputs}"
+        )
+    return network
+
+
 def build_mlp(
     n_inputs: int,
     n_actions: int,
@@ -93,6 +186,20 @@ def build_mlp(
     return MLP(n_inputs, n_actions, hidden, activation, generator=generator, device=device)
 
 
+def build_network(
+    n_inputs: int,
+    n_actions: int,
+    hidden: Sequence[int],
+    activation: str,
+    seed: int,
+    device: str | torch.device = "cpu",
+    image_shape: Sequence[int] | None = None,
+) -> nn.Module:
+    """:func:`make_network` with initial parameters that depend on ``seed`` alone."""
+    generator = torch.Generator(device="cpu").manual_seed(seed)
+    return make_network(n_inputs, n_actions, hidden, activation, generator, device, image_shape)
+
+
 def make_adam(network: nn.Module, lr: float) -> torch.optim.Adam:
     """Adam over the network's parameters; the fused kernel where torch has one (faster on CPU)."""
     device = next(network.parameters()).device
@@ -100,7 +207,10 @@ def make_adam(network: nn.Module, lr: float) -> torch.optim.Adam:
 
 
 class NetworkLearner:
-    """An MLP trained by Adam on data from a replay memory; the base of the deep learners."""
+    """A network trained by Adam on data from a replay memory; the base of the deep learners.
+
+    The network is an MLP, or a :class:`ConvNet` when ``image_shape`` says the features are
+    frames."""
 
     # Attribute names of the MLPs that are saved as state dicts; Adam trains ``net``.
     _networks: tuple[str, ...] = ("net",)
@@ -117,14 +227,18 @@ class NetworkLearner:
         activation: str,
         seed: int,
         device: str | torch.device,
+        image_shape: Sequence[int] | None = None,
     ) -> None:
         self.n_inputs = n_inputs
+        self.image_shape = None if image_shape is None else tuple(int(v) for v in image_shape)
         self.n_actions = n_actions
         self.lr = lr
         self.hidden = tuple(hidden)
         self.activation = activation
         self.device = torch.device(device)
-        self.net = build_mlp(n_inputs, n_actions, self.hidden, activation, seed, self.device)
+        self.net = build_network(
+            n_inputs, n_actions, self.hidden, activation, seed, self.device, self.image_shape
+        )
         self.optimizer = make_adam(self.net, lr)
         self.memory = memory
         self.rng = np.random.default_rng(seed)
@@ -195,14 +309,24 @@ class NetworkLearner:
         state["device"] = str(self.device)
         return state
 
+    def blank_network(self) -> nn.Module:
+        """A network of this learner's shape whose parameters are about to be overwritten (a
+        throwaway generator keeps torch's global RNG)."""
+        return make_network(
+            self.n_inputs,
+            self.n_actions,
+            self.hidden,
+            self.activation,
+            torch.Generator(),
+            image_shape=self.image_shape,
+        )
+
     def __setstate__(self, state: dict) -> None:
+        state.setdefault("image_shape", None)  # saved before frames had networks of their own
         self.__dict__.update(state)
         self.device = torch.device(state["device"])
         for name in self._networks:
-            # A throwaway generator: the parameters are overwritten and torch's global RNG is kept.
-            network = MLP(
-                self.n_inputs, self.n_actions, self.hidden, self.activation, torch.Generator()
-            )
+            network = self.blank_network()
             network.load_state_dict(state[name])
             network.to(self.device)
             network.requires_grad_(name == "net")

@@ -18,7 +18,7 @@ import gymnasium as gym
 
 from agents.agent import CHANNELS, Channel, FusionAgent
 from agents.credit import CreditWindow
-from agents.defaults import algorithm_defaults, env_defaults
+from agents.defaults import algorithm_defaults, channel_defaults, env_defaults
 from agents.features import features_from_config
 from agents.fusion import FUSIONS
 from agents.policy import EpsilonGreedy
@@ -228,12 +228,13 @@ def get_algorithm(name: str) -> Algorithm:
 
 
 def resolve_config(
-    algorithm: str, env: str, overrides: dict[str, Any] | None = None
+    algorithm: str, env: Any, overrides: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     """The complete, readable configuration of ``algorithm`` on ``env`` with ``overrides``.
 
     Layers, later wins: the environment's defaults, the algorithm's own defaults on that
     environment (the thesis's tables), the learner kinds the algorithm fixes, ``overrides``.
+    ``env`` is a name, a gymnasium id or an ``envs.EnvSpec``; ``cfg["env"]`` is its name.
     """
     algo = get_algorithm(algorithm)
     overrides = dict(overrides or {})
@@ -245,7 +246,7 @@ def resolve_config(
     base = env_defaults(env)
     cfg: dict[str, Any] = {
         "algorithm": algorithm,
-        "env": env,
+        "env": env if isinstance(env, str) else env.env,
         "fusion": algo.fusions[0],
         "weights": copy.deepcopy(algo.weights),
         "credit": base["credit"],
@@ -256,7 +257,7 @@ def resolve_config(
         fixed = algo.learners.get(ch)
         if fixed is not None and fixed != cfg[ch]["kind"]:
             # Another learner kind: its settings do not carry over, only the features do.
-            cfg[ch] = {"kind": fixed, "features": cfg[ch]["features"]}
+            cfg[ch] = channel_defaults(base, ch, fixed)
     cfg = deep_merge(cfg, algorithm_defaults(env, algorithm))
     cfg = deep_merge(cfg, overrides)
     for ch in set(CHANNELS) - set(algo.channels):
@@ -366,13 +367,13 @@ def make_agent(
     seed: int = 0,
     episodes: int | None = None,
 ) -> FusionAgent:
-    """Build the agent of ``algorithm`` for ``env`` (an env or its Coachable name)."""
-    from envs import env_name, make_env
+    """Build the agent of ``algorithm`` for ``env`` (an env, its name, id or ``EnvSpec``)."""
+    from envs import env_spec_of, make_env
 
-    if isinstance(env, str):
-        name, instance = env, make_env(env)
+    if isinstance(env, gym.Env):
+        name, instance = env_spec_of(env), env
     else:
-        name, instance = env_name(env), env
+        name, instance = env, make_env(env)
     cfg = resolve_config(algorithm, name, overrides)
     n_actions = int(instance.action_space.n)
     return build_agent(cfg, instance.observation_space, n_actions, seed=seed, episodes=episodes)

@@ -6,9 +6,10 @@ from collections.abc import Sequence
 
 import numpy as np
 import torch
+from torch import nn
 from torch.nn import functional
 
-from agents.networks import MLP, NetworkLearner
+from agents.networks import NetworkLearner
 from agents.replay import ReplayMemory
 
 LOSSES = {"mse": functional.mse_loss, "huber": functional.huber_loss}
@@ -61,6 +62,8 @@ class DoubleDQN(NetworkLearner):
         loss: ``"mse"`` as in the thesis, or ``"huber"`` (smooth L1, as in many DQN codes).
         device: torch device of the networks.
         activation: hidden layer activation.
+        image_shape: (channels, height, width) when the features are frames: the network then
+            starts with convolutions (``agents.networks.ConvNet``).
     """
 
     _networks = ("net", "target_net")
@@ -84,6 +87,7 @@ class DoubleDQN(NetworkLearner):
         loss: str = "mse",
         device: str | torch.device = "cpu",
         activation: str = "relu",
+        image_shape: Sequence[int] | None = None,
     ) -> None:
         learning_starts = batch_size if learning_starts is None else learning_starts
         if learning_starts < batch_size:
@@ -106,7 +110,9 @@ class DoubleDQN(NetworkLearner):
                 "done": ((), np.float32),
             },
         )
-        super().__init__(n_inputs, n_actions, memory, lr, hidden, activation, seed, device)
+        super().__init__(
+            n_inputs, n_actions, memory, lr, hidden, activation, seed, device, image_shape
+        )
         self.gamma = gamma
         self.batch_size = batch_size
         self.target_update = target_update
@@ -174,7 +180,7 @@ class DoubleDQN(NetworkLearner):
         state.setdefault("max_grad_norm", None)
         super().__setstate__(state)
 
-    def _copy_of_net(self) -> MLP:
-        target = MLP(self.n_inputs, self.n_actions, self.hidden, self.activation, torch.Generator())
+    def _copy_of_net(self) -> nn.Module:
+        target = self.blank_network()
         target.load_state_dict(self.net.state_dict())
         return target.to(self.device).requires_grad_(False)

@@ -28,6 +28,8 @@ class HumanReplayLearner(NetworkLearner):
         replay_every: replay on every ``replay_every``-th step without input.
         device: torch device of the network.
         activation: hidden layer activation.
+        image_shape: (channels, height, width) when the features are frames: the network then
+            starts with convolutions (``agents.networks.ConvNet``).
     """
 
     _counters = ("n_idle",)
@@ -49,11 +51,14 @@ class HumanReplayLearner(NetworkLearner):
         replay_every: int = 1,
         device: str | torch.device = "cpu",
         activation: str = "relu",
+        image_shape: Sequence[int] | None = None,
     ) -> None:
         if batch_size > memory_size:
             raise ValueError(f"batch_size ({batch_size}) > memory_size ({memory_size})")
         memory = ReplayMemory(memory_size, self.memory_fields(n_inputs, n_actions))
-        super().__init__(n_inputs, n_actions, memory, lr, hidden, activation, seed, device)
+        super().__init__(
+            n_inputs, n_actions, memory, lr, hidden, activation, seed, device, image_shape
+        )
         self.batch_size = batch_size
         self.replay_every = replay_every
         self.n_idle = 0
