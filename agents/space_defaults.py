@@ -34,7 +34,7 @@ if TYPE_CHECKING:
     from envs.spec import EnvSpec
 
 TILINGS = 8
-TILES_PER_TILING = 4096
+TILES_PER_TILING = 1024
 MAX_TILES = 8
 DENSE_DIMS = 5
 """Up to this many dimensions tile coding is dense; beyond it the tiles are hashed."""

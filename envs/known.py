@@ -49,8 +49,39 @@ HIGHWAY_ACTIONS: dict[str, tuple[str, str, str, str, tuple[str, ...]]] = {
 }
 
 
+CLASSIC_ACTIONS: dict[str, tuple[tuple[str, str, str, str, str, tuple[str, ...]], ...]] = {
+    "CartPoleEnv": (
+        ("left", "Push left", "Nach links", "←", "arrow-left", ("ArrowLeft",)),
+        ("right", "Push right", "Nach rechts", "→", "arrow-right", ("ArrowRight",)),
+    ),
+    "AcrobotEnv": (
+        ("minus", "Torque −1", "Drehmoment −1", "↺", "arrow-left", ("ArrowLeft",)),
+        ("none", "No torque", "Kein Drehmoment", "•", "dot", ("ArrowDown",)),
+        ("plus", "Torque +1", "Drehmoment +1", "↻", "arrow-right", ("ArrowRight",)),
+    ),
+    "MountainCarEnv": (
+        ("left", "Left", "Links", "←", "arrow-left", ("ArrowLeft",)),
+        ("none", "No acceleration", "Nicht beschleunigen", "•", "dot", ("ArrowDown",)),
+        ("right", "Right", "Rechts", "→", "arrow-right", ("ArrowRight",)),
+    ),
+}
+"""Gymnasium's classic control envs with discrete actions, by class: name, English, German,
+glyph, icon, keys per action."""
+CLASSIC_DIMENSIONS: dict[str, tuple[str, ...]] = {
+    "Continuous_MountainCarEnv": ("throttle",),
+    "PendulumEnv": ("torque",),
+}
+"""Names of the action dimensions of gymnasium's continuous classic control envs."""
+
+
 def known_actions(env: Any) -> tuple[ActionInfo, ...] | None:
-    """The actions of an ALE, MiniGrid or highway-env env (unwrapped), else None."""
+    """The actions of an ALE, MiniGrid, highway-env or classic control env (unwrapped)."""
+    classic = CLASSIC_ACTIONS.get(type(env).__name__)
+    if classic is not None:
+        return tuple(
+            ActionInfo(name, {"en": en, "de": de}, glyph, icon, keys, noop=name == "none")
+            for name, en, de, glyph, icon, keys in classic
+        )
     if hasattr(env, "get_action_meanings"):
         return tuple(_ale_action(i, m) for i, m in enumerate(env.get_action_meanings()))
     actions = getattr(env, "actions", None)
@@ -82,7 +113,15 @@ def _table_action(table: dict[str, tuple], key: str, name: str) -> ActionInfo:
 
 
 def known_defaults(env: Any) -> dict[str, Any]:
-    """Pace, success rule and observation ranges Coachable knows for the env's family."""
+    """Pace, success rule, action dimensions and observation ranges Coachable knows for the
+    env's family."""
+    dimensions = CLASSIC_DIMENSIONS.get(type(env).__name__)
+    if type(env).__name__ == "Continuous_MountainCarEnv":
+        return {"dimensions": list(dimensions), "success": "terminated"}  # at the flag
+    if dimensions is not None:
+        return {"dimensions": list(dimensions)}
+    if type(env).__name__ == "CartPoleEnv":
+        return {"success": "truncated"}  # the pole stayed up for the whole episode
     actions = getattr(env, "actions", None)
     if isinstance(actions, type) and all(a.name in MINIGRID_ACTIONS for a in actions):
         low, high = _minigrid_ranges(env)

@@ -81,13 +81,6 @@ class EnvSpec:
         """The study metadata: the env's own defaults with ``env_study`` applied."""
         return _study(self.key, self)
 
-    @property
-    def action_grid(self) -> Any:
-        """The ``envs.discretise.ActionGrid`` of a discretised env, else None."""
-        from envs.study_fields import grid_of
-
-        return grid_of(self)
-
     def continuous_action(self, action: int) -> list[float] | None:
         """The continuous action discrete ``action`` executes, or None if actions are discrete."""
         values = self.study.action_values

@@ -67,20 +67,6 @@ def _check_keys(table: dict[str, Any]) -> None:
             raise _fail(key, f"unknown field{hint}; expected one of {', '.join(FIELDS)}")
 
 
-def grid_of(spec: EnvSpec) -> ActionGrid | None:
-    """The discrete actions of a discretised env (None when its actions are discrete)."""
-    values = spec.study.action_values
-    if values is None:
-        return None
-    dims = spec.study_fields.get("dimensions")
-    return ActionGrid(values, tuple(dims) if dims else _dims_of(values))
-
-
-def _dims_of(values: tuple[tuple[float, ...], ...]) -> tuple[str, ...]:
-    d = len(values[0])
-    return ("action",) if d == 1 else tuple(f"a{i + 1}" for i in range(d))
-
-
 def build_study(spec: EnvSpec) -> StudyInfo:
     """The study metadata of ``spec``: the env's defaults, then its ``env_study`` table."""
     from envs.spec import EnvError
@@ -119,13 +105,14 @@ def _build_study(spec: EnvSpec) -> StudyInfo:
 def _generic_study(spec: EnvSpec, env: Any) -> StudyInfo:
     table = spec.study_fields
     space = env.action_space
+    known = known_defaults(env.unwrapped)
     grid: ActionGrid | None = None
     if "discretize" in table or "discretize_mode" in table or isinstance(space, spaces.Box):
         grid = action_grid(
             space,
             table.get("discretize", DEFAULT_BINS),
             table.get("discretize_mode", "product"),
-            table.get("dimensions"),
+            table.get("dimensions", known.get("dimensions")),
         )
         actions = _grid_actions(grid)
     elif isinstance(space, spaces.Discrete):
@@ -139,7 +126,6 @@ def _generic_study(spec: EnvSpec, env: Any) -> StudyInfo:
             f"env: {spec.env}'s action space {space} is neither Discrete nor Box; Coachable "
             "takes discrete actions and continuous ones it discretises (env_study.discretize)"
         )
-    known = known_defaults(env.unwrapped)
     fps = (env.metadata or {}).get("render_fps")
     step_wait = known.get("step_wait_ms") or (
         max(50, round(1000 / fps)) if fps else DEFAULT_STEP_WAIT_MS

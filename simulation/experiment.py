@@ -55,6 +55,10 @@ class TeacherSpec:
     human: dict[str, Any] | None = None
     """Settings of the human-like teacher model (envs.teachers.human_like.HumanModel: delay,
     error, fatigue, drift, ...); None: the thesis's oracle teacher, immediate and never wrong."""
+    oracle_actions: tuple[tuple[float, ...], ...] | None = None
+    """The continuous action each of the oracle's actions stands for, when they are not the
+    env's own (the discrete Mountain Car oracle teaching MountainCarContinuous: [[-1.0], [0.0],
+    [1.0]]); the advice is then the env's discretised action nearest to it."""
 
 
 @dataclass(frozen=True)
@@ -106,7 +110,8 @@ class Experiment:
     """A simulation experiment: an environment, algorithms, a teacher, runs and seeds."""
 
     env: str
-    """The environment's name: gridworld, taxi, mountain_car or lunar_lander."""
+    """The environment: gridworld, taxi, mountain_car, lunar_lander, or a gymnasium id
+    ("CartPole-v1", "minigrid:MiniGrid-DoorKey-5x5-v0"; envs.spec)."""
     algorithms: tuple[AlgorithmSpec, ...]
     """The algorithms compared, in the order of tables and legends."""
     title: str = ""
@@ -135,6 +140,17 @@ class Experiment:
     """A grid for ``coachable sweep``."""
     source: str = "<experiment>"
     """The file this was read from (for messages)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of ``gymnasium.make`` for the env."""
+    env_study: dict[str, Any] = field(default_factory=dict)
+    """The ``[env_study]`` table: labels, pace, success rule, discretisation (envs.study_fields)."""
+
+    @property
+    def env_spec(self) -> Any:
+        """The checked reference of the experiment's env (an ``envs.EnvSpec``)."""
+        from envs import resolve_env
+
+        return resolve_env(self.env, self.env_kwargs, self.env_study)
 
     @property
     def name(self) -> str:
@@ -233,7 +249,14 @@ def _teacher(source: str, where: str, table: Any) -> TeacherSpec:
     _check_keys(source, where, table, _TEACHER)
     oracle = table.get("oracle")
     if oracle is not None:
-        _typed(source, f"{where}oracle", oracle, str, "an environment name")
+        _typed(source, f"{where}oracle", oracle, str, "an env name, 'module:callable' or a .zip")
+    oracle_actions = table.get("oracle_actions")
+    if oracle_actions is not None:
+        what = "a list of points, one per oracle action, e.g. [[-1.0], [0.0], [1.0]]"
+        _typed(source, f"{where}oracle_actions", oracle_actions, list, what)
+        for point in oracle_actions:
+            _typed(source, f"{where}oracle_actions", point, list, what)
+        oracle_actions = tuple(tuple(float(v) for v in p) for p in oracle_actions)
     probability = table.get("probability")
     if probability is not None:
         _typed(source, f"{where}probability", probability, (int, float), "a number in [0, 1]")
@@ -256,7 +279,7 @@ def _teacher(source: str, where: str, table: Any) -> TeacherSpec:
         except (TypeError, ValueError) as err:
             raise _fail(source, f"{where}human", str(err)) from None
         human = dict(human)
-    return TeacherSpec(oracle, probability, kinds, human)
+    return TeacherSpec(oracle, probability, kinds, human, oracle_actions=oracle_actions)
 
 
 def _algorithm(source: str, index: int, table: Any) -> AlgorithmSpec:
@@ -293,12 +316,16 @@ def _optional_count(source: str, key: str, value: Any) -> int | None:
 
 def experiment_from_dict(data: dict[str, Any], source: str = "<experiment>") -> Experiment:
     """An experiment from a parsed TOML table; ExperimentError names the bad key."""
-    from envs import ENVS
+    from envs import ENVS, resolve_env
 
     _check_keys(source, "", data, _TOP)
     if "env" not in data:
-        raise _fail(source, "env", f"missing; expected one of {', '.join(ENVS)}")
-    env = _choice(source, "env", data["env"], tuple(ENVS))
+        raise _fail(source, "env", f"missing; expected one of {', '.join(ENVS)} or a gymnasium id")
+    try:
+        reference = resolve_env(data["env"], data.get("env_kwargs"), data.get("env_study"))
+    except ValueError as err:
+        raise ExperimentError(f"{source}: {err}") from None
+    env = reference.env
     tables = data.get("algorithms")
     if not tables:
         raise _fail(source, "algorithms", "missing; expected at least one [[algorithms]] table")
@@ -308,7 +335,13 @@ def experiment_from_dict(data: dict[str, Any], source: str = "<experiment>") -> 
     for label in labels:
         if labels.count(label) > 1:
             raise _fail(source, "algorithms", f"label {label!r} is used twice; labels are unique")
-    kwargs: dict[str, Any] = {"env": env, "algorithms": specs, "source": source}
+    kwargs: dict[str, Any] = {
+        "env": env,
+        "algorithms": specs,
+        "source": source,
+        "env_kwargs": reference.kwargs,
+        "env_study": reference.study_fields,
+    }
     for key in ("title", "thesis", "description"):
         if key in data:
             kwargs[key] = _typed(source, key, data[key], str, "a text")
@@ -379,7 +412,7 @@ def check_experiment(experiment: Experiment) -> None:
     from envs import ENVS, make_env
     from envs.teachers import ORACLES
 
-    env = make_env(experiment.env)
+    env = make_env(experiment.env_spec)
     try:
         for i, spec in enumerate(experiment.algorithms):
             where = f"algorithms[{i}] ({spec.label})"
@@ -396,14 +429,16 @@ def check_experiment(experiment: Experiment) -> None:
             teacher = experiment.teacher_of(spec)
             kinds = ALGORITHMS[spec.algorithm].kinds
             oracle = teacher.oracle or experiment.env
-            if kinds and oracle not in ORACLES:
+            if kinds and teacher.oracle is None and oracle not in ORACLES:
                 raise _fail(
                     experiment.source,
                     f"{where}.teacher.oracle",
-                    f"expected one of {', '.join(o for o in ORACLES if o in ENVS)}, got {oracle!r}",
+                    f"{oracle} has no oracle of its own; name one of "
+                    f"{', '.join(o for o in ORACLES if o in ENVS)}, a policy as "
+                    "'module:callable' or a model file (.zip)",
                 )
             if kinds:
-                _check_teacher(experiment.source, f"{where}.teacher", teacher, oracle, kinds)
+                _check_teacher(experiment.source, f"{where}.teacher", teacher, oracle, kinds, env)
             if teacher.kinds is not None and kinds:
                 extra = set(teacher.kinds) - set(kinds)
                 if extra:
@@ -417,12 +452,21 @@ def check_experiment(experiment: Experiment) -> None:
 
 
 def _check_teacher(
-    source: str, where: str, teacher: TeacherSpec, oracle: str, kinds: tuple[str, ...]
+    source: str,
+    where: str,
+    teacher: TeacherSpec,
+    oracle: str,
+    kinds: tuple[str, ...],
+    env: Any = None,
 ) -> None:
     from envs.teachers import make_oracle
     from envs.teachers.oracle_teacher import make_teacher
 
     try:
-        make_teacher(make_oracle(oracle), kinds, teacher.probability, human=teacher.human)
+        built = make_oracle(oracle, teacher.oracle_actions)
+        if env is not None:
+            # One answer on a start state: an oracle whose actions do not fit fails here.
+            built.advice(env, env.reset(seed=0)[0])
+        make_teacher(built, kinds, teacher.probability, human=teacher.human)
     except (TypeError, ValueError) as err:
         raise _fail(source, where, str(err)) from None

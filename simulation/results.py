@@ -86,7 +86,7 @@ def summarize(experiment: Experiment, results: Iterable[RunResult]) -> dict[str,
     """``{"env": ..., "algorithms": {label: summary}}`` as summary.json holds it."""
     from envs import study_info
 
-    study = study_info(experiment.env)
+    study = study_info(experiment.env_spec)
     grouped = by_algorithm(experiment, results)
     return {
         "env": experiment.env,
@@ -113,7 +113,7 @@ def write_rows(path: Path, columns: Sequence[str], rows: Iterable[dict[str, Any]
             writer.writerow([_cell(row.get(c)) for c in columns])
 
 
-def episode_columns(env: str) -> list[str]:
+def episode_columns(env: Any) -> list[str]:
     """The columns of episodes.csv for ``env``."""
     return [*EPISODE_COLUMNS, *interaction_columns(env), "action_changes", "success"]
 
@@ -125,7 +125,7 @@ def write_results(experiment: Experiment, results: Sequence[RunResult], out: Pat
     ordered = [r for rs in grouped.values() for r in rs]
     write_rows(
         out / "episodes.csv",
-        episode_columns(experiment.env),
+        episode_columns(experiment.env_spec),
         (row for r in ordered for row in r.episodes),
     )
     write_rows(

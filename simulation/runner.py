@@ -85,8 +85,8 @@ def run_seeds(experiment_seed: int, label: str, run: int) -> dict[str, int]:
     }
 
 
-def interaction_columns(env_name: str) -> list[str]:
-    """The interaction count columns of ``env_name``'s episode rows."""
+def interaction_columns(env_name: Any) -> list[str]:
+    """The interaction count columns of ``env_name``'s episode rows (a name or an EnvSpec)."""
     from envs import study_info
 
     study = study_info(env_name)
@@ -125,7 +125,7 @@ def resolved_config(experiment: Experiment, spec: AlgorithmSpec) -> dict[str, An
     """The algorithm's complete configuration on the experiment's environment."""
     from agents.registry import resolve_config
 
-    return resolve_config(spec.algorithm, experiment.env, spec.config)
+    return resolve_config(spec.algorithm, experiment.env_spec, spec.config)
 
 
 def job_fingerprint(job: Job) -> str:
@@ -133,7 +133,10 @@ def job_fingerprint(job: Job) -> str:
     experiment, spec = job.experiment, job.spec
     teacher = experiment.teacher_of(spec)
     content = {
-        "env": experiment.env,
+        # A built-in env without settings keeps its name, so earlier runs' digests still hold.
+        "env": experiment.env_spec.to_json()
+        if experiment.env_kwargs or experiment.env_study
+        else experiment.env,
         "algorithm": spec.algorithm,
         "config": resolved_config(experiment, spec),
         "eval_model": spec.eval_model,
@@ -160,7 +163,7 @@ def build_teacher(experiment: Experiment, spec: AlgorithmSpec, kinds: tuple[str,
         kinds = tuple(k for k in kinds if k in teacher.kinds)
     if not kinds:
         return None
-    oracle = make_oracle(teacher.oracle or experiment.env)
+    oracle = make_oracle(teacher.oracle or experiment.env, teacher.oracle_actions)
     return make_teacher(oracle, kinds, teacher.probability, human=teacher.human)
 
 
@@ -196,7 +199,7 @@ def run_job(job: Job, progress: Progress | None = None) -> RunResult:
     started = time.perf_counter()  # for the report only: nothing depends on it
     experiment, spec = job.experiment, job.spec
     seeds = run_seeds(experiment.seed, spec.seed_label or spec.label, job.run)
-    env = make_env(experiment.env)
+    env = make_env(experiment.env_spec)
     study = env.unwrapped.study
     names = [a.name for a in study.actions]
     step_wait = experiment.step_wait or study.step_wait_ms / 1000.0

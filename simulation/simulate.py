@@ -86,7 +86,7 @@ def describe(experiment: Experiment) -> dict[str, Any]:
     """The experiment with every algorithm's full configuration, for ``experiment.json``."""
     from envs import study_info
 
-    study = study_info(experiment.env)
+    study = study_info(experiment.env_spec)
     return {
         "title": experiment.title,
         "thesis": experiment.thesis,
