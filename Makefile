@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $@
 
 $(DEV_STAMP): $(STAMP)
-	$(BIN)/pip install --quiet -e '.[dev,ray,postgres,minari,bench]'
+	$(BIN)/pip install --quiet -e '.[dev,ray,postgres,minari,bench,envs]'
 	touch $@
 
 # Debian packages the tests drive: Chromium for the browser tests (never a downloaded browser

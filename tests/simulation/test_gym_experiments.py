@@ -74,3 +74,22 @@ def test_cartpole_tamer_learns_from_the_policy_oracle():
     means = [np.mean([row["return"] for row in run_job(job).evaluation]) for job in tamer]
     print(f"evaluation means per run: {means}")
     assert np.mean(means) >= 100
+
+
+def test_experiment_files_name_what_is_wrong_with_their_env():
+    from simulation.experiment import ExperimentError, experiment_from_dict
+
+    base = {"env": "CartPole-v1", "algorithms": [{"algorithm": "tamer"}]}
+    cases = [
+        ({"env_study": {"keys": ["a", "a"]}}, r"^f\.toml: env_study\.keys: key 'a' is used"),
+        ({"env": "CartPol-v1"}, r"^f\.toml: env: no environment 'CartPol-v1'"),
+        ({}, r"teacher\.oracle: CartPole-v1 has no oracle of its own; name one of"),
+        ({"teacher": {"oracle": "envs.teachers.cartpole_policy:nope"}}, r"has no 'nope'"),
+        (
+            {"teacher": {"oracle": "mountain_car", "oracle_actions": [[-1.0]]}},
+            r"teacher: .*names continuous actions, but the env's actions are discrete",
+        ),
+    ]
+    for change, message in cases:
+        with pytest.raises(ExperimentError, match=message):
+            experiment_from_dict({**base, **change}, source="f.toml")
