@@ -73,8 +73,8 @@ def test_a_saved_coachable_agent_advises_its_greedy_choice(tmp_path):
 
 def test_a_stable_baselines3_model_file_advises_its_prediction(tmp_path):
     sb3 = pytest.importorskip("stable_baselines3")
-    model = sb3.DQN("MlpPolicy", "CartPole-v1", learning_starts=0, seed=0, device="cpu")
-    model.learn(64)
+    # An untrained network predicts deterministically too; training adds nothing to the check.
+    model = sb3.DQN("MlpPolicy", "CartPole-v1", seed=0, device="cpu")
     model.save(tmp_path / "dqn")
     oracle = make_oracle(str(tmp_path / "dqn.zip"))
     env = resolve_env("CartPole-v1").make(render_mode=None)
