@@ -177,9 +177,21 @@ class TileCoding:
         return phi
 
 
-_HASH_MULTIPLIERS = np.random.default_rng(0x7115).integers(1, 2**62, size=4097, dtype=np.int64)
-"""Fixed odd multipliers of the tile hash, one per dimension and one for the tiling: the same
-tile gets the same index in every process and on every machine."""
+def _splitmix64(n: int, seed: int = 0x7115) -> np.ndarray:
+    """``n`` numbers of SplitMix64 from ``seed``, cut to 62 bits: a fixed sequence written out
+    here, so no library's random stream (which may change between versions) decides it."""
+    mask, x, out = (1 << 64) - 1, seed, []
+    for _ in range(n):
+        x = (x + 0x9E3779B97F4A7C15) & mask
+        z = ((x ^ (x >> 30)) * 0xBF58476D1CE4E5B9) & mask
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+        out.append((z ^ (z >> 31)) >> 2)
+    return np.array(out, dtype=np.int64)
+
+
+_HASH_MULTIPLIERS = _splitmix64(4097)
+"""Fixed multipliers of the tile hash, one per dimension and one for the tiling: the same tile
+gets the same index in every process, on every machine and with every numpy."""
 
 
 class HashedTiles:
@@ -261,7 +273,7 @@ class ImageFeatures:
             frame = np.repeat(frame, 3, axis=2)
         image = Image.fromarray(np.ascontiguousarray(frame[:, :, :3]))
         image = image.convert("L" if self.grey else "RGB").resize(
-            (self.width, self.height), Image.BILINEAR
+            (self.width, self.height), Image.Resampling.BILINEAR
         )
         pixels = np.asarray(image, dtype=np.float64) / 255.0
         if self.grey:

@@ -39,6 +39,10 @@ def test_hashed_tiles_stay_small_in_six_dimensions_and_generalise():
     assert shared >= 4 and len(set(hashed.active(a)) & set(hashed.active(far))) <= 1
 
 
+FIXED_INDICES = [462, 243, 370, 96]
+"""The tiles of one state, as the hash gave them when it was written."""
+
+
 def test_hashed_tiles_are_the_same_in_every_process():
     # A fixed hash, not Python's salted hash(): another interpreter computes the same indices,
     # so a checkpoint or a Ray worker sees the same features.
@@ -50,7 +54,9 @@ def test_hashed_tiles_are_the_same_in_every_process():
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[2]), "PYTHONHASHSEED": "7"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
     hashed = HashedTiles(-np.ones(6), np.ones(6), 4, 4, size=1000)
-    assert json.loads(out.stdout) == hashed.active(np.linspace(-0.5, 0.5, 6)).tolist()
+    indices = hashed.active(np.linspace(-0.5, 0.5, 6)).tolist()
+    assert json.loads(out.stdout) == indices
+    assert indices == FIXED_INDICES  # and a later Coachable too: a checkpoint's features hold
 
 
 @pytest.mark.parametrize(
