@@ -103,7 +103,11 @@ class EnvSpec:
         from envs.adapter import StudyEnv
 
         max_steps = overrides.pop("max_steps", None)
-        inner = gym_make(self.env, {**self.kwargs, **overrides}, render_mode)
+        kwargs = {**self.kwargs, **overrides}
+        if max_steps is not None or "max_steps" in self.study_fields:
+            # gymnasium's own time limit must not end an episode before the study's does.
+            kwargs["max_episode_steps"] = max_steps or self.study.max_steps
+        inner = gym_make(self.env, kwargs, render_mode)
         return StudyEnv(self, inner, max_steps=max_steps)
 
     def to_json(self) -> dict[str, Any]:

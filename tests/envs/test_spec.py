@@ -182,3 +182,15 @@ def test_product_and_single_modes_over_two_dimensions():
 )
 def test_success_rules(rule, last_reward, ret, terminated, truncated, info, success):
     assert success_rule(rule)(last_reward, ret, terminated, truncated, info) is success
+
+
+def test_max_steps_beyond_the_registration_lifts_gymnasiums_time_limit():
+    from envs.teachers.cartpole_policy import balance
+
+    env = resolve_env("CartPole-v1", None, {"max_steps": 600}).make(render_mode=None)
+    obs, _ = env.reset(seed=0)
+    steps, done = 0, False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(balance(obs))
+        steps, done = steps + 1, terminated or truncated
+    assert (steps, info["success"]) == (600, True)  # not gymnasium's 500
