@@ -69,7 +69,10 @@ def observation_adapter(space: spaces.Space) -> tuple[spaces.Space, Callable[[An
         return space, lambda obs: obs
     kept = _kept(space)
     if kept is None:
-        raise ValueError(f"env: the observation space {space} holds no numbers to learn from")
+        raise ValueError(
+            f"env: the observation space {space} holds no numbers to learn from; the learners "
+            "take Box, Discrete, MultiDiscrete, MultiBinary or a Dict or Tuple of them"
+        )
     flat = spaces.flatten_space(kept)
     if isinstance(space, spaces.MultiBinary):
         return flat, lambda obs: spaces.flatten(space, obs)

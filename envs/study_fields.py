@@ -17,6 +17,7 @@ from gymnasium import spaces
 
 from envs.discretise import DEFAULT_BINS, ActionGrid, action_grid
 from envs.known import known_actions, known_defaults
+from envs.observation import observation_adapter
 from envs.study import ActionInfo, StudyInfo
 from envs.success import success_rule
 
@@ -105,6 +106,7 @@ def _build_study(spec: EnvSpec) -> StudyInfo:
 def _generic_study(spec: EnvSpec, env: Any) -> StudyInfo:
     table = spec.study_fields
     space = env.action_space
+    observation_adapter(env.observation_space)  # refuses observations without numbers now
     known = known_defaults(env.unwrapped)
     grid: ActionGrid | None = None
     if "discretize" in table or "discretize_mode" in table or isinstance(space, spaces.Box):
