@@ -97,7 +97,7 @@ def conv_layers(height: int, width: int) -> tuple[tuple[int, int, int], ...]:
 class ConvNet(nn.Module):
     """Convolutions over a frame, then a fully connected network to one value per action.
 
-    The input is the flat vector of ``agents.features.ImageFeatures`` (channel, row, column
+    The input is the flat vector of ``agents.frame_features.ImageFeatures`` (channel, row, column
     order); ``image_shape`` is its (channels, height, width). ``hidden`` are the sizes of the
     fully connected layers after the convolutions (Mnih et al.: one of 512).
     """

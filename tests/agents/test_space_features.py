@@ -13,7 +13,8 @@ import pytest
 import torch
 
 from agents.checkpoint import load_agent, save_agent
-from agents.features import HashedTiles, TileCoding
+from agents.features import TileCoding
+from agents.hashed_tiles import HashedTiles
 from agents.networks import ConvNet, conv_layers
 from agents.registry import make_agent, resolve_config
 from coachable.cli import main
@@ -47,7 +48,7 @@ def test_hashed_tiles_are_the_same_in_every_process():
     # A fixed hash, not Python's salted hash(): another interpreter computes the same indices,
     # so a checkpoint or a Ray worker sees the same features.
     code = (
-        "import numpy as np; from agents.features import HashedTiles; "
+        "import numpy as np; from agents.hashed_tiles import HashedTiles; "
         "h = HashedTiles(-np.ones(6), np.ones(6), 4, 4, size=1000); "
         "print(h.active(np.linspace(-0.5, 0.5, 6)).tolist())"
     )
