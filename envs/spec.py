@@ -121,6 +121,8 @@ class EnvSpec:
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> EnvSpec:
         """The reference :meth:`to_json` wrote, checked again."""
+        if not isinstance(data, dict) or "env" not in data:
+            raise EnvError(f"env: a stored env reference needs an 'env', got {data!r}")
         return resolve_env(data["env"], data.get("env_kwargs"), data.get("env_study"))
 
 
