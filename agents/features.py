@@ -1,4 +1,6 @@
-"""Feature representations of environment states (thesis 3, 5.2): one-hot, RBFs, tile coding.
+"""Feature representations of environment states (thesis 3, 5.2): one-hot, RBFs, tile coding,
+hashed tile coding for many dimensions (``agents.hashed_tiles``), and frames for convolutional
+networks (``agents.frame_features``).
 
 Every class here implements ``agents.base.Features``: ``n_features`` and ``phi = features(state)``,
 a 1-D float64 vector that encodes the state only; the models keep one row of weights per action
@@ -246,12 +248,14 @@ _KEYS: dict[str, set[str]] = {
     "onehot": {"dims"},
     "rbf": {"centres", "width", "normalise", "dims", "low", "high"},
     "tiles": {"tilings", "tiles", "offsets", "dims", "low", "high"},
+    "hashed": {"tilings", "tiles", "size", "offsets", "dims", "low", "high"},
+    "image": {"size", "grey"},
     "identity": {"dims"},
     "normalised": {"dims", "low", "high"},
     "product": {"parts"},
     "concat": {"parts"},
 }
-_REQUIRED: dict[str, set[str]] = {"tiles": {"tilings", "tiles"}}
+_REQUIRED: dict[str, set[str]] = {"tiles": {"tilings", "tiles"}, "hashed": {"tilings", "tiles"}}
 
 
 def _space_bounds(space: spaces.Space) -> tuple[np.ndarray, np.ndarray]:
@@ -292,7 +296,9 @@ def features_from_config(cfg: dict, observation_space: spaces.Space) -> Any:
 
     Kinds and their keys: ``onehot``; ``rbf`` (``centres`` per dimension, by default one per
     value of a discrete space; ``width``; ``normalise``); ``tiles``
-    (``tilings``, ``tiles``, ``offsets``); ``identity``; ``normalised``; ``product`` and
+    (``tilings``, ``tiles``, ``offsets``); ``hashed`` (tiles hashed into ``size`` features, for
+    six or more dimensions); ``image`` (``size`` [height, width], ``grey``: a frame for a
+    convolutional network); ``identity``; ``normalised``; ``product`` and
     ``concat`` (``parts``: a list of configs; a product of more than two parts nests left to
     right). Every non-composite kind takes ``dims`` (the state dimensions it sees) and the
     box kinds take ``low``/``high`` to override the space's bounds (needed for unbounded Boxes).
@@ -310,6 +316,18 @@ def features_from_config(cfg: dict, observation_space: spaces.Space) -> Any:
         for part in built[1:]:
             result = Product(result, part)
         return result
+    if kind == "image":
+        from agents.frame_features import ImageFeatures
+
+        if not isinstance(observation_space, spaces.Box) or len(observation_space.shape) not in (
+            2,
+            3,
+        ):
+            raise ValueError(
+                f"feature kind 'image' needs a picture (a Box of shape H×W or H×W×C), got "
+                f"{observation_space}"
+            )
+        return ImageFeatures(cfg.get("size", (84, 84)), cfg.get("grey", True))
 
     low, high = _space_bounds(observation_space)
     dims = cfg.get("dims")
@@ -341,6 +359,17 @@ def features_from_config(cfg: dict, observation_space: spaces.Space) -> Any:
     elif kind == "tiles":
         inner = TileCoding(
             low, high, cfg["tilings"], cfg["tiles"], offsets=cfg.get("offsets", "asymmetric")
+        )
+    elif kind == "hashed":
+        from agents.hashed_tiles import HashedTiles
+
+        inner = HashedTiles(
+            low,
+            high,
+            cfg["tilings"],
+            cfg["tiles"],
+            size=cfg.get("size", 4096),
+            offsets=cfg.get("offsets", "asymmetric"),
         )
     elif kind == "identity":
         inner = Identity(low.size)
