@@ -1,10 +1,16 @@
-"""Frame cost per environment: our palette pipeline against gymnasium's render and Pillow's PNG.
+"""Frame cost per environment: our PNG pipelines against gymnasium's render and Pillow's PNG.
 
 For each env, frames are taken along real episodes (fixed seed; the oracle's policy on Mountain
-Car, gymnasium's heuristic on Lunar Lander, random actions on the grids). Ours is
-``render_indexed`` followed by ``encode_indexed_png``; the baseline is gymnasium's own
+Car, gymnasium's heuristic on Lunar Lander, random actions elsewhere). On the thesis's four envs
+ours is ``render_indexed`` followed by ``encode_indexed_png``; the baseline is gymnasium's own
 ``render()`` (for the grids, which gymnasium does not have, our RGB ``render()``) followed by
-Pillow's PNG encoder at its default settings. Run: ``python benchmarks/frames.py --frames 500``.
+Pillow's PNG encoder at its default settings. On any other gymnasium env (MiniGrid, ALE Pong,
+CartPole, Mountain Car Continuous) both start from the env's one ``render()``: ours encodes it
+with ``FrameEncoder.encode_rgb`` (palette or RGB PNG, the generic path), the baseline with
+Pillow. *whole* compresses every frame's rows anew; *banded* is the live runs' encoder, which
+compresses again only the bands of rows that changed. *limit* is the speed-up an encoder that
+took no time at all would reach (the baseline's total over the render alone): where the render
+is most of the cost, no encoder reaches 3×. Run: ``python benchmarks/frames.py --frames 500``.
 """
 
 from __future__ import annotations
@@ -33,11 +39,14 @@ class Case:
 
     name: str
     entry: str
-    """``module:Class`` of our env."""
+    """``module:Class`` of our env, or a gymnasium id (``"module:EnvId"`` imports the module
+    that registers it) for the generic path."""
     baseline_id: str | None
-    """Gymnasium id whose ``render()`` is the baseline; None: our own ``render()``."""
+    """Gymnasium id whose ``render()`` is the baseline; None: the env's own ``render()``."""
     policy: str
     """``random``, ``oracle`` (Mountain Car) or ``heuristic`` (Lunar Lander)."""
+    generic: bool = False
+    """True: any gymnasium env, encoded from ``render()`` by ``FrameEncoder.encode_rgb``."""
 
 
 CASES = (
@@ -45,6 +54,10 @@ CASES = (
     Case("taxi", "envs.taxi:Taxi", None, "random"),
     Case("mountain_car", "envs.mountain_car:MountainCar", "MountainCar-v0", "oracle"),
     Case("lunar_lander", "envs.lunar_lander:LunarLander", "LunarLander-v3", "heuristic"),
+    Case("minigrid", "minigrid:MiniGrid-DoorKey-5x5-v0", None, "random", generic=True),
+    Case("pong", "ale_py:ALE/Pong-v5", None, "random", generic=True),
+    Case("cartpole", "CartPole-v1", None, "random", generic=True),
+    Case("mcar_cont", "MountainCarContinuous-v0", None, "random", generic=True),
 )
 
 
@@ -62,11 +75,29 @@ class Timings:
     """Encoding with the live runs' ``FrameEncoder`` (only changed bands compressed again)."""
     banded_size: int = 0
     frames: int = 0
+    kind: str = "palette"
+    """What the generic path sent last: ``palette`` or ``RGB``."""
 
 
-def load_env(entry: str) -> Any:
-    """An instance of ``module:Class`` with rgb_array rendering, or None if it does not exist."""
-    module_name, cls_name = entry.split(":")
+def load_gymnasium(env_id: str) -> Any:
+    """``gymnasium.make(env_id)`` rendering RGB arrays (``"module:EnvId"`` imports the module
+    first), or None if its package is not installed."""
+    import gymnasium as gym
+
+    module_name, _, name = env_id.rpartition(":")
+    if module_name:
+        try:
+            gym.register_envs(importlib.import_module(module_name))
+        except ImportError:
+            return None
+    return gym.make(name, render_mode="rgb_array")
+
+
+def load_env(case: Case) -> Any:
+    """The case's env with rgb_array rendering, or None if it does not exist."""
+    if case.generic:
+        return load_gymnasium(case.entry)
+    module_name, cls_name = case.entry.split(":")
     try:
         cls = getattr(importlib.import_module(module_name), cls_name)
     except (ImportError, AttributeError):
@@ -77,7 +108,7 @@ def load_env(entry: str) -> Any:
         return cls()
 
 
-def make_policy(case: Case, env: Any, seed: int) -> Callable[[Any], int]:
+def make_policy(case: Case, env: Any, seed: int) -> Callable[[Any], Any]:
     """The action chooser for the measured episodes."""
     if case.policy == "oracle":
         from envs.teachers.mountain_car_oracle import MountainCarOracle
@@ -89,7 +120,9 @@ def make_policy(case: Case, env: Any, seed: int) -> Callable[[Any], int]:
 
         return lambda obs: int(heuristic(env, obs))
     env.action_space.seed(seed)
-    return lambda obs: int(env.action_space.sample())
+    if hasattr(env.action_space, "n"):
+        return lambda obs: int(env.action_space.sample())
+    return lambda obs: env.action_space.sample()  # a Box: a random continuous action
 
 
 def pillow_png(rgb: np.ndarray) -> bytes:
@@ -97,6 +130,46 @@ def pillow_png(rgb: np.ndarray) -> bytes:
     buffer = io.BytesIO()
     Image.fromarray(rgb).save(buffer, "PNG")
     return buffer.getvalue()
+
+
+def measure_generic(case: Case, env: Any, frames: int, seed: int) -> Timings:
+    """Time the generic path and the baseline on the same ``frames`` renders of ``env``."""
+    policy = make_policy(case, env, seed)
+    episode_seed = seed
+    obs, _ = env.reset(seed=episode_seed)
+    whole, banded = FrameEncoder(reuse=False), FrameEncoder()
+    # Warm-up: the palette is learned from the first frame, pygame's surface made once.
+    whole.encode_rgb(env.render())
+    t = Timings()
+    clock = time.perf_counter
+    for k in range(frames):
+        # Both sides call render(); which goes first alternates, so that neither always meets
+        # the caches (MiniGrid's tiles) the other filled.
+        for side in (0, 1) if k % 2 else (1, 0):
+            start = clock()
+            rgb = env.render()
+            rendered = clock()
+            if side == 0:
+                png = whole.encode_rgb(rgb)
+                encoded = clock()
+                t.render += rendered - start
+                t.encode += encoded - rendered
+                t.size += len(png)
+                start = clock()
+                t.banded_size += len(banded.encode_rgb(rgb))
+                t.banded += clock() - start
+            else:
+                base_png = pillow_png(rgb)
+                t.base_render += rendered - start
+                t.base_encode += clock() - rendered
+                t.base_size += len(base_png)
+        t.frames += 1
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        if terminated or truncated:
+            episode_seed += 1
+            obs, _ = env.reset(seed=episode_seed)
+    t.kind = "palette" if banded.palette is not None else "RGB"
+    return t
 
 
 def measure(case: Case, env: Any, frames: int, seed: int) -> Timings:
@@ -157,22 +230,28 @@ def measure(case: Case, env: Any, frames: int, seed: int) -> Timings:
 def print_table(rows: list[tuple[str, Timings]]) -> None:
     """Milliseconds per frame and bytes per frame, ours next to the baseline."""
     header = (
-        f"{'env':<13} {'render':>7} {'encode':>7} {'total':>7} {'bytes':>7} │"
-        f" {'base render':>11} {'base PNG':>9} {'base total':>10} {'bytes':>7} │ {'speed-up':>8}"
-        f" │ {'banded':>7} {'bytes':>7}"
+        f"{'env':<13} {'PNG':<7} {'render':>7} {'encode':>7} {'total':>7} {'bytes':>7} │"
+        f" {'base render':>11} {'base PNG':>9} {'base total':>10} {'bytes':>7} │"
+        f" {'speed-up':>8} │ {'banded':>7} {'bytes':>7} {'speed-up':>8} │ {'limit':>6}"
     )
-    print("ms per frame; ours = render_indexed + palette PNG, base = render() + Pillow PNG")
+    print(
+        "ms per frame; ours = render_indexed (thesis envs) or render() + our PNG,"
+        " base = render() + Pillow PNG"
+    )
     print(header)
     print("─" * len(header))
     for name, t in rows:
         n = t.frames
-        ours = (t.render + t.encode) / n * 1e3
+        render = t.render / n * 1e3
+        ours = render + t.encode / n * 1e3
+        banded = render + t.banded / n * 1e3
         base = (t.base_render + t.base_encode) / n * 1e3
         print(
-            f"{name:<13} {t.render / n * 1e3:7.3f} {t.encode / n * 1e3:7.3f} {ours:7.3f}"
+            f"{name:<13} {t.kind:<7} {render:7.3f} {t.encode / n * 1e3:7.3f} {ours:7.3f}"
             f" {t.size // n:7d} │ {t.base_render / n * 1e3:11.3f} {t.base_encode / n * 1e3:9.3f}"
             f" {base:10.3f} {t.base_size // n:7d} │ {base / ours:7.1f}x"
-            f" │ {t.banded / n * 1e3:7.3f} {t.banded_size // n:7d}"
+            f" │ {t.banded / n * 1e3:7.3f} {t.banded_size // n:7d} {base / banded:7.1f}x"
+            f" │ {base / render:5.1f}x"
         )
 
 
@@ -192,11 +271,12 @@ def main(argv: list[str] | None = None) -> None:
     for case in CASES:
         if case.name not in args.envs:
             continue
-        env = load_env(case.entry)
+        env = load_env(case)
         if env is None:
             print(f"skipping {case.name}: {case.entry} is not available")
             continue
-        rows.append((case.name, measure(case, env, args.frames, args.seed)))
+        run = measure_generic if case.generic else measure
+        rows.append((case.name, run(case, env, args.frames, args.seed)))
         env.close()
     if rows:
         print_table(rows)

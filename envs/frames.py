@@ -1,10 +1,17 @@
-"""Frames as a participant's browser and a recording receive them: palette PNGs and drawn overlays.
+"""Frames as a participant's browser and a recording receive them: PNGs and drawn overlays.
 
-Every env renders a small palette index image (``render_indexed``). A palette PNG of it is a few
-kilobytes and encodes in well under a millisecond: the rows go through zlib at its fastest level
-with run-length matching and no PNG row filter, which suits index images (long runs of one
-colour) -- as fast as zlib's default strategy and about half the bytes -- and the chunks are
-written directly (``benchmarks/frames.py`` compares this with Pillow).
+The thesis's four envs render a small palette index image (``render_indexed``). A palette PNG
+of it is a few kilobytes and encodes in well under a millisecond: the rows go through zlib at
+its fastest level with run-length matching and no PNG row filter, which suits index images
+(long runs of one colour) -- as fast as zlib's default strategy and about half the bytes -- and
+the chunks are written directly (``benchmarks/frames.py`` compares this with Pillow).
+
+Any other gymnasium env gives its ``render()`` RGB array, and ``FrameEncoder.encode_rgb`` turns
+that into a palette PNG while the env's frames have at most 256 colours (MiniGrid, Atari,
+CartPole: the palette is learned from the frames, ``envs.palette``), else into an RGB PNG at
+zlib's fastest level (default strategy: a row of RGB pixels repeats with a period of three
+bytes, which run-length matching misses). Either way only the bands of rows that changed are
+compressed again.
 
 The live page draws the planned-action overlay itself from ``Overlay.to_json()``; ``draw_overlay``
 draws the same picture into RGB frames for recordings and figures.
@@ -20,6 +27,7 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw
 
+from envs.palette import Palette, color_keys, frame_buffer
 from envs.study import Overlay
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -107,65 +115,198 @@ def adler32_combine(first: int, second: int, second_length: int) -> int:
     return low | (high << 16)
 
 
-class FrameEncoder:
-    """Palette PNGs of one env's successive frames, compressing only what changed.
+class Bands:
+    """A PNG's IDAT as bands of rows, each deflated on its own and kept until its rows change.
 
-    Between two frames of a live episode most of the picture stays (Mountain Car's hill and
-    flag; the grids' walls): only the car, the taxi or the lander moves. The rows are deflated
-    in bands of ``BAND_ROWS``, each band a deflate stream of its own, ended on a byte boundary
-    by a full flush and so independent of the others (run-length matching reaches back one
-    byte, never into another band); a frame's IDAT is the zlib header, the bands' blocks, an
-    empty final block and the Adler-32 of all the rows. A band whose rows equal the previous
-    frame's keeps its compressed bytes. Any PNG decoder reads the result; it is a few per cent
-    larger than one stream over all rows (``benchmarks/frames.py`` measures both).
+    Each band is a deflate stream of its own, ended on a byte boundary by a full flush and so
+    independent of the others (matches never reach back into another band); the IDAT is the
+    zlib header, the bands' blocks, an empty final block and the Adler-32 of all the rows.
+    Any PNG decoder reads the result; it is a few per cent larger than one stream over all
+    rows (``benchmarks/frames.py`` measures both).
     """
 
     def __init__(self, level: int = 1, band_rows: int = BAND_ROWS) -> None:
         self.level = level
         self.band_rows = band_rows
-        self._raw: np.ndarray | None = None
-        self._bands: list[bytes] = []
+        self._shape: tuple[int, ...] | None = None
+        self._blocks: list[bytes] = []
         self._checks: list[tuple[int, int]] = []
         """Each band's Adler-32 and length, combined into the stream's checksum."""
+        self._compressors: dict[int, Any] = {}
         self.deflated = 0
         """Bands compressed so far (the others were reused)."""
 
-    def __call__(self, env: Any) -> bytes:
-        """The env's current frame as a palette PNG, from ``env.render_indexed()``."""
-        index, palette = env.render_indexed()
-        return self.encode(index, palette)
+    def count(self, h: int) -> int:
+        """Bands of an image ``h`` rows high."""
+        return -(-h // self.band_rows)
 
-    def _deflate_band(self, raw: np.ndarray, band: int) -> tuple[bytes, tuple[int, int]]:
+    def changed(self, rows: np.ndarray) -> np.ndarray:
+        """The bands (their numbers) holding a changed row of the bool mask ``rows``."""
+        n = self.count(len(rows))
+        padded = np.zeros(n * self.band_rows, dtype=bool)
+        padded[: len(rows)] = rows
+        return np.flatnonzero(padded.reshape(n, self.band_rows).any(axis=1))
+
+    def _deflate(self, raw: np.ndarray, band: int, strategy: int) -> None:
         rows = raw[band * self.band_rows : (band + 1) * self.band_rows].tobytes()
-        compressor = zlib.compressobj(self.level, zlib.DEFLATED, -15, 8, zlib.Z_RLE)
+        if strategy not in self._compressors:
+            self._compressors[strategy] = zlib.compressobj(
+                self.level, zlib.DEFLATED, -15, 8, strategy
+            )
+        # One compressor for every band: a full flush ends a band's blocks on a byte boundary
+        # and resets the compressor's window, so the next band's blocks are exactly those a
+        # fresh compressor makes (tests/envs/test_frames.py holds that), for a fraction of
+        # the cost of making one (tens of microseconds a band).
+        compressor = self._compressors[strategy]
+        self._blocks[band] = compressor.compress(rows) + compressor.flush(zlib.Z_FULL_FLUSH)
+        self._checks[band] = (zlib.adler32(rows), len(rows))
         self.deflated += 1
-        deflated = compressor.compress(rows) + compressor.flush(zlib.Z_FULL_FLUSH)
-        return deflated, (zlib.adler32(rows), len(rows))
+
+    def idat(self, raw: np.ndarray, changed: Any, strategy: int = zlib.Z_RLE) -> bytes:
+        """The zlib stream of the PNG rows ``raw``, deflating again only the bands numbered in
+        ``changed`` (all of them when ``raw``'s shape or ``strategy`` is new)."""
+        n = self.count(raw.shape[0])
+        if self._shape != (*raw.shape, strategy):
+            self._shape = (*raw.shape, strategy)
+            self._blocks, self._checks = [b""] * n, [(1, 0)] * n
+            changed = range(n)
+        for band in changed:
+            self._deflate(raw, int(band), strategy)
+        check = 1  # the Adler-32 of nothing
+        for band_check, length in self._checks:
+            check = adler32_combine(check, band_check, length)
+        return b"".join((_ZLIB_HEADER, *self._blocks, _FINAL_BLOCK, struct.pack(">I", check)))
+
+
+def _rows_differ(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """Which rows of two C-contiguous images of one shape differ (compared in wide words)."""
+    row = previous.reshape(previous.shape[0], -1)
+    width = next(k for k in (8, 4, 2, 1) if row.shape[1] % k == 0)
+    word = np.dtype(f"<u{width}")
+    return (row.view(word) != current.reshape(row.shape).view(word)).any(axis=1)
+
+
+def _runs(bands: Any) -> list[tuple[int, int]]:
+    """Runs of consecutive band numbers as (first, last) pairs."""
+    runs: list[tuple[int, int]] = []
+    for band in map(int, bands):
+        if runs and runs[-1][1] == band - 1:
+            runs[-1] = (runs[-1][0], band)
+        else:
+            runs.append((band, band))
+    return runs
+
+
+def _rgb_png(raw: np.ndarray, idat: bytes) -> bytes:
+    """An RGB PNG of ``raw`` rows (H×(1+3W)) whose zlib stream is ``idat``."""
+    h, w = raw.shape[0], (raw.shape[1] - 1) // 3
+    header = struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0)
+    return b"".join(
+        (PNG_SIGNATURE, _chunk(b"IHDR", header), _chunk(b"IDAT", idat), _chunk(b"IEND", b""))
+    )
+
+
+class FrameEncoder:
+    """PNGs of one env's successive frames, compressing only what changed.
+
+    Between two frames of a live episode most of the picture stays (Mountain Car's hill and
+    flag; the grids' walls; CartPole's track): only the car, the taxi or the lander moves. The
+    rows go to the PNG in bands (``Bands``), and a band whose rows equal the previous frame's
+    keeps its compressed bytes.
+
+    An env with ``render_indexed`` (the thesis's four) gives its palette itself. Any other
+    env's ``render()`` is taken as it is (``encode_rgb``): while its frames have at most 256
+    colours they are sent as palette PNGs, with a palette learned from the frames once and
+    grown when a colour appears (``envs.palette``), each pixel mapped exactly; an env whose
+    frames have more colours gets RGB PNGs from then on. Both are lossless.
+    """
+
+    def __init__(self, level: int = 1, band_rows: int = BAND_ROWS, reuse: bool = True) -> None:
+        self.level = level
+        self.band_rows = band_rows
+        self.reuse = reuse
+        """False: every band is compressed anew each frame (the whole-frame figure of
+        ``benchmarks/frames.py``)."""
+        self.bands = Bands(level, band_rows)
+        self._raw: np.ndarray | None = None
+        # What encode_rgb keeps: the last two frames (the newest first), the palette learned
+        # (None once the frames have had too many colours), its PLTE bytes.
+        self._frames: list[tuple[np.ndarray, np.ndarray]] = []
+        self.palette: Palette | None = None
+        self._plte = b""
+
+    @property
+    def deflated(self) -> int:
+        """Bands compressed so far (the others were reused)."""
+        return self.bands.deflated
+
+    def __call__(self, env: Any) -> bytes:
+        """The env's current frame as a PNG: ``env.render_indexed()`` where the env has it,
+        else ``env.render()``."""
+        render_indexed = getattr(env, "render_indexed", None)
+        if render_indexed is not None:
+            return self.encode(*render_indexed())
+        return self.encode_rgb(env.render())
 
     def encode(self, index: np.ndarray, palette: bytes) -> bytes:
         """A palette PNG of an index image (H×W uint8) with ``palette``, as
         ``encode_indexed_png`` makes it but for the bands' boundaries."""
         raw = _rows(index, palette)
-        h = raw.shape[0]
-        n_bands = -(-h // self.band_rows)
         previous = self._raw
-        if previous is None or previous.shape != raw.shape:
-            deflated = [self._deflate_band(raw, b) for b in range(n_bands)]
-            self._bands = [d for d, _ in deflated]
-            self._checks = [c for _, c in deflated]
+        if previous is None or previous.shape != raw.shape or not self.reuse:
+            changed: Any = range(self.bands.count(raw.shape[0]))
         else:
-            changed = np.zeros(n_bands * self.band_rows, dtype=bool)
-            changed[:h] = (previous != raw).any(axis=1)
-            for band in np.flatnonzero(changed.reshape(n_bands, self.band_rows).any(axis=1)):
-                self._bands[band], self._checks[band] = self._deflate_band(raw, int(band))
+            changed = self.bands.changed((previous != raw).any(axis=1))
         self._raw = raw
-        check = 1  # the Adler-32 of nothing
-        for band_check, length in self._checks:
-            check = adler32_combine(check, band_check, length)
-        adler = struct.pack(">I", check)
-        return _palette_png(
-            raw, palette, b"".join((_ZLIB_HEADER, *self._bands, _FINAL_BLOCK, adler))
-        )
+        return _palette_png(raw, palette, self.bands.idat(raw, changed))
+
+    def encode_rgb(self, rgb: np.ndarray) -> bytes:
+        """A lossless PNG of an RGB frame (H×W×3 uint8), e.g. an env's ``render()``."""
+        rgb = np.asarray(rgb)
+        if rgb.ndim != 3 or rgb.shape[2] != 3 or rgb.dtype != np.uint8:
+            raise ValueError(f"an RGB frame must be H×W×3 uint8, got {rgb.dtype} {rgb.shape}")
+        h, w, _ = rgb.shape
+        if not self._frames or self._frames[0][1].shape != rgb.shape:
+            self._frames = [frame_buffer(h, w), frame_buffer(h, w)]
+            self.palette, self._plte = Palette(), b""
+            self._raw = np.zeros((h, w + 1), dtype=np.uint8)
+            np.copyto(self._frames[0][1], rgb)
+            changed: Any = range(self.bands.count(h))
+        else:
+            self._frames.reverse()  # the older buffer takes the new frame
+            np.copyto(self._frames[0][1], rgb)
+            differ = _rows_differ(self._frames[1][1], self._frames[0][1])
+            changed = self.bands.changed(differ) if self.reuse else range(self.bands.count(h))
+        pixels, frame = self._frames[0]
+        if self.palette is not None and not self._map(pixels, w, changed):
+            self.palette = None  # too many colours: RGB from now on
+            self._raw = np.zeros((h, 3 * w + 1), dtype=np.uint8)
+            changed = range(self.bands.count(h))
+        if self.palette is None:
+            for first, last in _runs(changed):
+                rows = slice(first * self.band_rows, (last + 1) * self.band_rows)
+                self._raw[rows, 1:] = frame[rows].reshape(-1, 3 * w)
+            return _rgb_png(self._raw, self.bands.idat(self._raw, changed, zlib.Z_DEFAULT_STRATEGY))
+        if len(self._plte) != 3 * len(self.palette):
+            self._plte = self.palette.to_bytes()
+        return _palette_png(self._raw, self._plte, self.bands.idat(self._raw, changed))
+
+    def _map(self, pixels: np.ndarray, w: int, changed: Any) -> bool:
+        """Put the palette indices of the ``changed`` bands' pixels into the rows; False when
+        the colours no longer fit a palette."""
+        assert self.palette is not None and self._raw is not None
+        h = self._raw.shape[0]
+        for first, last in _runs(changed):  # one look-up per run of neighbouring bands
+            rows = range(first * self.band_rows, min(h, (last + 1) * self.band_rows))
+            keys = color_keys(pixels, w, rows)
+            index = self.palette.indices(keys)
+            if index is None:
+                if not self.palette.add(keys):
+                    return False
+                index = self.palette.indices(keys)
+                assert index is not None
+            self._raw[rows.start : rows.stop, 1:] = index.reshape(len(rows), w)
+        return True
 
 
 def _segments(draw: ImageDraw.ImageDraw, overlay: Overlay) -> None:

@@ -14,6 +14,7 @@ from envs.frames import (
     BAND_ROWS,
     FAINT_COLOR,
     LIT_COLOR,
+    Bands,
     FrameEncoder,
     adler32_combine,
     draw_overlay,
@@ -23,6 +24,7 @@ from envs.frames import (
     rgb_from_indexed,
 )
 from envs.mountain_car import MountainCar
+from envs.palette import Palette, color_keys, frame_buffer
 from envs.study import Overlay
 
 PALETTE = bytes([255, 255, 255, 0, 0, 0, 200, 30, 40])
@@ -169,3 +171,112 @@ def test_adler32_combine_equals_the_checksum_of_the_joined_bytes():
     for _ in range(50):
         a, b = rng.bytes(int(rng.integers(0, 3000))), rng.bytes(int(rng.integers(0, 90_000)))
         assert adler32_combine(zlib.adler32(a), zlib.adler32(b), len(b)) == zlib.adler32(a + b)
+
+
+# -- the generic path: any env's render() ------------------------------------------------------
+
+
+def gymnasium_env(env_id: str):
+    """``gymnasium.make`` of ``"module:EnvId"`` (the module registers the env) rendering RGB."""
+    import importlib
+
+    import gymnasium as gym
+
+    module, _, name = env_id.rpartition(":")
+    if module:
+        gym.register_envs(importlib.import_module(module))
+    return gym.make(name, render_mode="rgb_array")
+
+
+@pytest.mark.parametrize(
+    ("env_id", "mode"),
+    [
+        ("minigrid:MiniGrid-DoorKey-5x5-v0", "P"),
+        ("ale_py:ALE/Pong-v5", "P"),
+        ("CartPole-v1", "P"),
+        ("MountainCarContinuous-v0", None),  # 261 colours: RGB once they have all appeared
+    ],
+)
+def test_the_generic_path_decodes_to_exactly_the_rendered_pixels(env_id, mode):
+    env, encoder = gymnasium_env(env_id), FrameEncoder()
+    seed = int(np.random.default_rng().integers(1000))
+    print("seed", seed)
+    env.reset(seed=seed)
+    env.action_space.seed(seed)
+    modes = set()
+    for _ in range(25):
+        png = encoder(env)
+        image = decode(png)
+        modes.add(image.mode)
+        np.testing.assert_array_equal(np.asarray(image.convert("RGB")), env.render())
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    if mode is not None:
+        assert modes == {mode}
+    env.close()
+
+
+def test_the_generic_path_grows_its_palette_then_goes_over_to_rgb_when_colours_pass_256():
+    encoder = FrameEncoder(band_rows=4)
+    frame = np.zeros((12, 30, 3), dtype=np.uint8)
+    frame[:, :, 2] = 200
+    first = decode(encoder.encode_rgb(frame))
+    assert first.mode == "P" and len(encoder.palette) == 1
+    # A new colour in one band: the palette grows, and the bands kept from before still decode.
+    frame[9, 3] = (0, 0, 0)  # black: the colour whose key is 0
+    second = decode(encoder.encode_rgb(frame))
+    assert second.mode == "P" and len(encoder.palette) == 2
+    np.testing.assert_array_equal(np.asarray(second.convert("RGB")), frame)
+    # 300 colours: an RGB PNG, from then on, however few colours the next frames have.
+    rng = np.random.default_rng(7)
+    many = rng.integers(0, 256, size=(12, 30, 3), dtype=np.uint8)
+    third = decode(encoder.encode_rgb(many))
+    assert third.mode == "RGB" and encoder.palette is None
+    np.testing.assert_array_equal(np.asarray(third), many)
+    fourth = decode(encoder.encode_rgb(frame))
+    assert fourth.mode == "RGB"
+    np.testing.assert_array_equal(np.asarray(fourth), frame)
+
+
+def test_the_palette_never_gives_a_colour_it_does_not_hold_an_index():
+    palette = Palette()
+    pixels, frame = frame_buffer(64, 64)
+    rng = np.random.default_rng(3)
+    frame[:] = rng.integers(0, 256, size=(64, 64, 3), dtype=np.uint8)
+    keys = color_keys(pixels, 64, range(0, 64))
+    held = keys[:200]
+    assert palette.add(held)
+    np.testing.assert_array_equal(
+        np.asarray(palette.keys, dtype=np.uint32)[palette.indices(held)], held
+    )
+    for k in range(200, keys.size):  # every other colour, one at a time, is reported
+        if keys[k] not in held:
+            assert palette.indices(keys[k : k + 1]) is None
+    assert not palette.add(keys)  # 4096 colours do not fit; the palette is left as it was
+    assert len(palette) == len(np.unique(held))
+
+
+def test_a_band_from_the_shared_compressor_equals_one_from_a_fresh_one():
+    rng = np.random.default_rng()
+    for strategy in (zlib.Z_RLE, zlib.Z_DEFAULT_STRATEGY):
+        bands = Bands()
+        raw = rng.integers(0, 4, size=(64, 200), dtype=np.uint8).repeat(3, axis=1)
+        bands.idat(raw, range(4), strategy)
+        for band in range(4):
+            rows = raw[band * BAND_ROWS : (band + 1) * BAND_ROWS].tobytes()
+            fresh = zlib.compressobj(1, zlib.DEFLATED, -15, 8, strategy)
+            assert bands._blocks[band] == fresh.compress(rows) + fresh.flush(zlib.Z_FULL_FLUSH)
+
+
+def test_the_generic_path_takes_strided_frames_and_refuses_what_is_not_rgb():
+    encoder = FrameEncoder()
+    frame = np.random.default_rng(1).integers(0, 4, size=(40, 30, 3), dtype=np.uint8) * 60
+    transposed = frame.transpose(1, 0, 2)  # as pygame's surfaces come out
+    np.testing.assert_array_equal(
+        np.asarray(decode(encoder.encode_rgb(transposed)).convert("RGB")), transposed
+    )
+    with pytest.raises(ValueError, match="H×W×3 uint8"):
+        encoder.encode_rgb(frame[..., :2])
+    with pytest.raises(ValueError, match="H×W×3 uint8"):
+        encoder.encode_rgb(frame.astype(np.float32))
