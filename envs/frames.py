@@ -367,9 +367,19 @@ def draw_overlay(rgb: np.ndarray, overlay: Overlay) -> np.ndarray:
     return np.asarray(image).copy()
 
 
+def planned_overlay(env: Any, action: int | None) -> Overlay | None:
+    """The env's own overlay of planned ``action``; None for an env without one (any
+    gymnasium env but the thesis's four), whose page names the planned action instead."""
+    overlay = getattr(env, "planned_overlay", None)
+    return None if overlay is None else overlay(action)
+
+
 def frame_with_overlay(env: Any, action: int | None) -> np.ndarray:
-    """The env's RGB frame with the overlay of planned ``action`` drawn into it."""
-    return draw_overlay(env.render(), env.planned_overlay(action))
+    """The env's RGB frame with the overlay of planned ``action`` drawn into it (the frame as
+    it is where the env has no overlay)."""
+    overlay = planned_overlay(env, action)
+    rgb = env.render()
+    return rgb if overlay is None else draw_overlay(rgb, overlay)
 
 
 def rgb_from_indexed(index: np.ndarray, palette: bytes) -> np.ndarray:

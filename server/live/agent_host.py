@@ -18,7 +18,7 @@ from PIL import Image
 from agents.agent import FusionAgent
 from agents.episode import Episode
 from agents.registry import make_agent
-from envs.frames import FrameEncoder
+from envs.frames import FrameEncoder, planned_overlay
 from envs.teachers.base import Interaction
 from server.live.condition import run_env
 from server.live.worker_api import (
@@ -91,10 +91,11 @@ class AgentHost:
         if render:
             self._png = self.encode(self.env)
         planned = self.agent.planned
+        overlay = planned_overlay(self.env, planned)
         return Frame(
             step=len(episode.steps),
             planned=planned,
-            overlay=self.env.planned_overlay(planned).to_json(),
+            overlay=None if overlay is None else overlay.to_json(),
             observation=tuple(observation_list(episode.view.state)),
             interactions_left=episode.interactions_left,
             png=self._png,

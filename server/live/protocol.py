@@ -339,7 +339,9 @@ class FrameHeader(_Message):
     episodes: int
     step: int
     planned: int | None
-    overlay: dict[str, Any]
+    overlay: dict[str, Any] | None
+    """Where and what the page draws for the plan; None: the env has no overlay of its own,
+    and the page names the planned action beside the picture and lights its button."""
     interactions_left: int | None
     observation: tuple[float, ...]
     """The state shown, for simulated participants and the researcher's live view."""

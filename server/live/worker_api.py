@@ -51,7 +51,8 @@ class Frame:
 
     step: int
     planned: int | None
-    overlay: dict[str, Any]
+    overlay: dict[str, Any] | None
+    """The env's own drawing of the plan; None: the page names the planned action."""
     observation: tuple[float, ...]
     interactions_left: int | None
     png: bytes

@@ -15,7 +15,8 @@ const PATHS = {
   check: "M4 12l5 5L20 6",
 };
 
-/** An SVG element for ``name`` (a filled dot for "dot"), hidden from screen readers. */
+/** An SVG element for ``name`` (a filled dot for "dot" and for a name without a drawing),
+ * hidden from screen readers. */
 export function icon(name) {
   const ns = "http://www.w3.org/2000/svg";
   const svg = document.createElementNS(ns, "svg");
@@ -23,7 +24,7 @@ export function icon(name) {
   svg.setAttribute("aria-hidden", "true");
   svg.setAttribute("focusable", "false");
   svg.classList.add("icon");
-  if (name === "dot") {
+  if (name === "dot" || !(name in PATHS)) {
     const circle = document.createElementNS(ns, "circle");
     circle.setAttribute("cx", "12");
     circle.setAttribute("cy", "12");
@@ -33,7 +34,7 @@ export function icon(name) {
     return svg;
   }
   const path = document.createElementNS(ns, "path");
-  path.setAttribute("d", PATHS[name] ?? PATHS.check);
+  path.setAttribute("d", PATHS[name]);
   path.setAttribute("fill", "none");
   path.setAttribute("stroke", "currentColor");
   path.setAttribute("stroke-width", "2.2");

@@ -357,6 +357,7 @@ function paint(timestamp) {
     canvas.style.setProperty("--aspect", String(canvas.width / canvas.height));
   }
   state.onScreen = header;
+  showPlanned(header);
   send({ type: "shown", seq: header.seq, t: performance.timeOrigin + timestamp });
   sessionStorage.setItem(`coachable-seq-${token.slice(0, 8)}`, String(header.seq));
   hud(header);
@@ -385,6 +386,26 @@ function hud(header) {
     updateEpisodeControls();
   }
   showLeft(header.interactions_left);
+}
+
+/** An env without an overlay of its own (``header.overlay`` null): the planned action's icon
+ * and label beside the picture, and its advice button lit. */
+function showPlanned(header) {
+  const action =
+    (!header.overlay && state.welcome?.actions.find((a) => a.index === header.planned)) || null;
+  const box = $("planned");
+  box.hidden = !action;
+  root.classList.toggle("names-plan", Boolean(action));
+  if (action) {
+    const label = action.label[lang] ?? action.label.en;
+    const text = document.createElement("span");
+    text.textContent = t("training.planned", { action: label });
+    box.replaceChildren(icon(action.icon), text);
+    box.dataset.action = String(action.index);
+  }
+  for (const b of root.querySelectorAll(".row.advice button")) {
+    b.classList.toggle("lit", action !== null && b.dataset.action === String(action.index));
+  }
 }
 
 function showLeft(left) {
@@ -494,6 +515,7 @@ function buildControls(welcome) {
           onClick: (e) => interact("advice", { action: action.index }, e),
         }),
       );
+      row.lastChild.dataset.action = String(action.index);
     }
     row.style.setProperty("--columns", String(adviceColumns(welcome.actions.length)));
     controls.append(heading, row);
