@@ -124,6 +124,8 @@ def spec_of_study(study: Study) -> StudySpec:
             {
                 "name": c.name,
                 "env": c.env,
+                "env_kwargs": c.env_kwargs or {},
+                "env_study": c.env_study or {},
                 "algorithm": c.algorithm,
                 "hyperparameters": c.hyperparameters,
                 "interaction": c.interaction,
@@ -173,7 +175,8 @@ def spec_to_toml(spec: StudySpec) -> str:
         for key, value in condition.items():
             if key == "interaction_limit" and value is None:
                 value = UNLIMITED
-            if value is None or (key == "hyperparameters" and not value):
+            empty = key in ("hyperparameters", "env_kwargs", "env_study") and not value
+            if value is None or empty:
                 continue
             lines.append(f"{key} = {toml_value(value)}")
     return "\n".join(lines) + "\n"

@@ -99,7 +99,7 @@ def session_figures(session: LiveSession, now: float, loop_time: float) -> dict[
         "participant_id": session.participant.id,
         "code": session.participant.code,
         "condition": c.name,
-        "env": c.env,
+        "env": c.env.name,
         "kinds": list(c.kinds),
         "step_wait_ms": round(c.step_wait * 1000),
         "phase": plan.kind if plan else None,

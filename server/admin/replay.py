@@ -24,7 +24,7 @@ from PIL import Image
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from envs import study_info
+from envs import EnvSpec, env_spec_of, study_info
 from envs.frames import frame_with_overlay
 from server.analysis.data import interaction_label
 from server.db.models import (
@@ -38,6 +38,7 @@ from server.db.models import (
 )
 from server.live.agent_host import observation_list
 from server.live.condition import run_env
+from server.studies.service import condition_env
 
 TOLERANCE = 1e-6
 """Largest difference between a re-executed and a stored observation that still counts as equal."""
@@ -93,7 +94,7 @@ class Recording:
     """The participant's anonymous code."""
     study: str
     condition: str
-    env: str
+    env: EnvSpec
     phase: str
     """``familiarization`` or ``training``."""
     run: int
@@ -143,7 +144,7 @@ def load_recording(session: Session, episode_id: int) -> Recording | None:
         participant=code,
         study=slug,
         condition=condition.name,
-        env=condition.env,
+        env=condition_env(condition),
         phase=run.kind,
         run=run.number,
         runs=condition.runs,
@@ -190,9 +191,9 @@ def load_recording(session: Session, episode_id: int) -> Recording | None:
     )
 
 
-def replay_env(name: str, familiarization: bool) -> Any:
+def replay_env(env: str | EnvSpec, familiarization: bool) -> Any:
     """A fresh env as the live session made it (the familiarization lifts the step limit)."""
-    return run_env(name, familiarization)
+    return run_env(env, familiarization)
 
 
 @dataclass(frozen=True)
@@ -215,17 +216,25 @@ def observation_difference(reached: Any, stored: tuple[float, ...]) -> float:
     return float(np.max(np.abs(a - b), initial=0.0))
 
 
+NOT_DETERMINISTIC = (
+    "; {env} does not retrace an episode from its seed and actions (it is not deterministic "
+    "as made), so what it showed from there on cannot be re-rendered"
+)
+
+
 def re_execute(env: Any, seed: int, steps: tuple[RecordedStep, ...]) -> Divergence | None:
-    """Run the stored actions from ``reset(seed)``; the first observation that differs, if any."""
+    """Run the stored actions from ``reset(seed)``; the first observation that differs, if any
+    (a step stored without its observation, a picture, is taken as it comes)."""
     state, _ = env.reset(seed=seed)
     for k, step in enumerate(steps):
         if step.index != k:
             return Divergence(k, None, f"step {k} is missing from the recording")
-        difference = observation_difference(state, step.observation)
+        difference = observation_difference(state, step.observation) if step.observation else 0.0
         if not difference <= TOLERANCE:
-            return Divergence(
-                k, difference, f"the observation of step {k} differs by {difference:.3g}"
-            )
+            reason = f"the observation of step {k} differs by {difference:.3g}"
+            if not env_spec_of(env).builtin:
+                reason += NOT_DETERMINISTIC.format(env=env_spec_of(env).name)
+            return Divergence(k, difference, reason)
         state, *_ = env.step(step.executed)
     return None
 
@@ -265,6 +274,12 @@ class Replay:
     def exact(self) -> bool:
         """True when every stored observation was reached again."""
         return self.divergence is None
+
+    @property
+    def checked(self) -> bool:
+        """False when the steps were stored without their observations (pictures): the replay
+        re-executes the seed and actions without proof that it retraces the episode."""
+        return all(s.observation for s in self.recording.steps)
 
     def matches(self, recording: Recording) -> bool:
         """True when ``recording`` has the same steps (a running episode grows)."""
@@ -415,7 +430,7 @@ def timeline(recording: Recording, replay: Replay) -> dict[str, Any]:
             "participant": r.participant,
             "study": r.study,
             "condition": r.condition,
-            "env": r.env,
+            "env": r.env.name,
             "phase": r.phase,
             "run": r.run,
             "runs": r.runs,
@@ -432,6 +447,7 @@ def timeline(recording: Recording, replay: Replay) -> dict[str, Any]:
         },
         "actions": [{"name": a.name, "glyph": a.glyph, "label": a.label} for a in actions],
         "exact": replay.exact,
+        "checked": replay.checked,
         "divergence": None
         if divergence is None
         else {

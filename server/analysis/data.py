@@ -20,6 +20,7 @@ from server.db.models import (
     Study,
     TrainingRun,
 )
+from server.studies.service import condition_env
 
 
 @dataclass
@@ -81,7 +82,9 @@ def load_runs(session: Session, study: Study, pilots: bool = False) -> list[RunR
     conditions = {
         c.id: c for c in session.scalars(select(Condition).where(Condition.study_id == study.id))
     }
-    actions = {cid: [a.name for a in study_info(c.env).actions] for cid, c in conditions.items()}
+    actions = {
+        cid: [a.name for a in study_info(condition_env(c)).actions] for cid, c in conditions.items()
+    }
     query = (
         select(TrainingRun, Participant.code)
         .join(Participant, Participant.id == TrainingRun.participant_id)

@@ -153,7 +153,12 @@ class Condition(Base):
     study_id: Mapped[int] = mapped_column(ForeignKey("study.id", ondelete="CASCADE"))
     position: Mapped[int] = mapped_column(Integer)
     name: Mapped[str] = mapped_column(String(100))
-    env: Mapped[str] = mapped_column(String(40))
+    env: Mapped[str] = mapped_column(String(200))
+    """One of the thesis's four names or a gymnasium id (``"module:EnvId"``)."""
+    env_kwargs: Mapped[dict[str, Any] | None] = mapped_column(nullable=True, default=None)
+    """The study file's ``env_kwargs`` (``gymnasium.make`` keywords); None: none."""
+    env_study: Mapped[dict[str, Any] | None] = mapped_column(nullable=True, default=None)
+    """The study file's ``[conditions.env_study]`` table; None: the env's defaults."""
     algorithm: Mapped[str] = mapped_column(String(40))
     hyperparameters: Mapped[dict[str, Any]] = mapped_column(default=dict)
     """Overrides of the algorithm's defaults on the env (``agents.registry.resolve_config``)."""

@@ -15,6 +15,7 @@ from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
 from agents.registry import ALGORITHMS
+from envs import EnvSpec
 from server.db.models import (
     Checkpoint,
     Condition,
@@ -24,6 +25,7 @@ from server.db.models import (
     TrainingRun,
     utcnow,
 )
+from server.studies.service import condition_env
 
 FIRST_SEED = 1_000_000
 """Evaluation episode ``i`` starts from seed ``FIRST_SEED + i``: every run's model is judged on
@@ -38,7 +40,7 @@ class EvaluationJob:
 
     id: int
     run_id: int
-    env: str
+    env: EnvSpec
     model: str
     episodes: int
     seed: int
@@ -155,7 +157,7 @@ def claim_next(session: Session, study_id: int | None = None) -> EvaluationJob |
         return EvaluationJob(
             id=evaluation_id,
             run_id=run.id,
-            env=condition.env,
+            env=condition_env(condition),
             model=evaluation.model,
             episodes=evaluation.episodes,
             seed=FIRST_SEED,

@@ -8,7 +8,14 @@ stopped, has no terminal state of the env: its last step is marked truncated, an
 ``outcome`` says why. The steps hold the state before each action, so the final observation is
 recovered by replaying the episode's seed and actions in a fresh env (the envs are
 deterministic); if the replay does not retrace the stored states, the last stored state is
-repeated and the episode's metadata says ``final_observation = "repeated"``.
+repeated and the episode's metadata says ``final_observation = "repeated"``. An env whose
+observations are pictures (an Atari screen) has its steps stored without them: all its
+observations are recovered by the replay (``observations = "re-executed"``).
+
+Any gymnasium env's dataset has the spaces the learners saw (``Dict`` observations flattened,
+a discretised ``Box`` as ``Discrete`` actions) and no env of Minari's to recover: its
+description names the env reference (``env``, ``env_kwargs``, ``env_study``) and, for a
+discretised ``Box``, the continuous value each action index stands for.
 
 Episode metadata: the participant's code, run and episode ids and numbers, seed, outcome, return,
 success. Dataset ids are ``coachable/<study>-<condition>-v0``; the datasets are written under
@@ -21,6 +28,7 @@ from __future__ import annotations
 import contextlib
 import importlib.util
 import io
+import json
 import multiprocessing
 import os
 import re
@@ -36,11 +44,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from envs import ENVS, make_env
+from envs import ENVS, EnvSpec, make_env
 from server.db.models import Condition, Episode, Participant, Step, Study, TrainingRun
+from server.studies.service import condition_env
 
 NAMESPACE = "coachable"
 INSTALL = "pip install 'coachable[minari]'"
@@ -82,6 +92,9 @@ class ConditionTrajectories:
     algorithm: str
     description: str
     episodes: list[Trajectory]
+    spaces: tuple[Any, Any] | None = None
+    """(observation space, action space) of an env Minari cannot make itself (any gymnasium env
+    but the four: Minari is given no env, only these)."""
 
     @property
     def steps(self) -> int:
@@ -131,6 +144,16 @@ def final_observation(env: Any, seed: int, actions: list[int], states: np.ndarra
     return state
 
 
+def re_executed_observations(env: Any, seed: int, actions: list[int]) -> np.ndarray:
+    """Every observation of an episode, the final one included, by replaying its actions."""
+    state, _ = env.reset(seed=seed)
+    observations = [np.asarray(state)]
+    for action in actions:
+        state, *_ = env.step(int(action))
+        observations.append(np.asarray(state))
+    return np.stack(observations)
+
+
 def trajectory(
     env: Any, episode: Episode, steps: list[Step], code: str, run: TrainingRun
 ) -> Trajectory | None:
@@ -141,12 +164,19 @@ def trajectory(
     if not contiguous:
         return None
     space = env.observation_space
-    states = np.asarray([s.observation for s in contiguous], dtype=np.float64)
     actions = [s.executed for s in contiguous]
-    final = final_observation(env, episode.seed, actions, states)
-    replayed = final is not None
-    last = np.asarray(final if replayed else states[-1], dtype=np.float64)
-    observations = np.vstack([states, last[None]]).astype(space.dtype)
+    pictures = any(not s.observation for s in contiguous)
+    if pictures:  # stored without their observations: all of them from the replay
+        observations = re_executed_observations(env, episode.seed, actions).astype(space.dtype)
+        replayed = True
+    else:
+        states = np.asarray([s.observation for s in contiguous], dtype=np.float64)
+        final = final_observation(env, episode.seed, actions, states)
+        replayed = final is not None
+        last = np.asarray(final if replayed else states[-1], dtype=np.float64).reshape(-1)
+        observations = np.vstack([states, last[None]]).astype(space.dtype)
+        if isinstance(space, spaces.Box):
+            observations = observations.reshape((len(observations), *space.shape))
     terminations = np.asarray([s.terminated for s in contiguous], dtype=bool)
     truncations = np.asarray([s.truncated for s in contiguous], dtype=bool)
     if not (terminations[-1] or truncations[-1]):
@@ -163,6 +193,8 @@ def trajectory(
         "return": float(episode.ret),
         "final_observation": "replayed" if replayed else "repeated",
     }
+    if pictures:
+        metadata["observations"] = "re-executed"
     if episode.success is not None:
         metadata["success"] = bool(episode.success)
     return Trajectory(
@@ -180,7 +212,8 @@ def condition_trajectories(
     session: Session, study: Study, condition: Condition, dataset_id: str
 ) -> ConditionTrajectories:
     """Every finished training-run episode of ``condition`` with a step, in run and play order."""
-    env = make_env(condition.env)
+    reference = condition_env(condition)
+    env = make_env(reference)
     query = (
         select(Episode, TrainingRun, Participant.code)
         .join(TrainingRun, TrainingRun.id == Episode.run_id)
@@ -200,20 +233,35 @@ def condition_trajectories(
         found = trajectory(env, episode, steps, code, run)
         if found is not None:
             episodes.append(found)
+    spaces_of = None if reference.builtin else (env.observation_space, env.action_space)
     env.close()
+    env_id = ENVS[reference.env][0] if reference.builtin else reference.env
     description = (
         f"{study.name}: condition {condition.name!r} (algorithm {condition.algorithm}, "
-        f"{condition.interaction} from the participant) on {ENVS[condition.env][0]}; the "
+        f"{condition.interaction} from the participant) on {env_id}; the "
         "participants' training episodes, with the actions executed after advice and vetoes."
+        + ("" if reference.builtin else env_description(reference))
     )
     return ConditionTrajectories(
         dataset_id=dataset_id,
-        env_id=ENVS[condition.env][0],
-        env=condition.env,
+        env_id=env_id,
+        env=reference.name,
         algorithm=condition.algorithm,
         description=description,
         episodes=episodes,
+        spaces=spaces_of,
     )
+
+
+def env_description(reference: EnvSpec) -> str:
+    """What a dataset of any gymnasium env says of it: the env reference, and what each action
+    index executes when the env's actions were continuous."""
+    text = f" Env reference (Coachable): {json.dumps(reference.to_json(), sort_keys=True)}."
+    values = reference.study.action_values
+    if values is not None:
+        mapping = "; ".join(f"{i} = {list(v)}" for i, v in enumerate(values))
+        text += f" Actions are indices of a discretised Box; each executes: {mapping}."
+    return text
 
 
 def study_trajectories(session: Session, slug: str) -> list[ConditionTrajectories] | None:
@@ -261,11 +309,14 @@ def write_dataset(data: ConditionTrajectories, data_format: str) -> None:
     with warnings.catch_warnings():
         # Minari asks for an author, e-mail and code link, which a study export cannot know.
         warnings.filterwarnings("ignore", message=r"`(author|author_email|code_permalink)`")
+        own = data.spaces is None  # one of the four: Minari makes it from its registered id
         dataset = minari.create_dataset_from_buffers(
             dataset_id=data.dataset_id,
             buffer=buffers,
-            env=data.env_id,
-            eval_env=data.env_id,
+            env=data.env_id if own else None,
+            eval_env=data.env_id if own else None,
+            observation_space=None if own else data.spaces[0],
+            action_space=None if own else data.spaces[1],
             algorithm_name=data.algorithm,
             description=data.description,
             data_format=data_format,

@@ -29,6 +29,7 @@ from server.db.models import (
 )
 from server.evaluation.queue import FIRST_SEED
 from server.participants.check import CHECK_COLUMNS, check_rows
+from server.studies.service import condition_env
 
 Row = dict[str, Any]
 SECRET = {"token"}
@@ -86,6 +87,10 @@ ANSWER_COLUMNS = [
     "question",
     "answer",
 ]
+ACTION_COLUMNS = ["condition_id", "action", "name", "label", "continuous"]
+"""The actions of each condition: the index the steps and interactions store, its name and
+English label, and for a discretised continuous action space the value it executes (a list,
+one number per dimension; empty for discrete actions)."""
 EVALUATION_EPISODE_COLUMNS = [
     "evaluation_id",
     "run_id",
@@ -122,6 +127,19 @@ def evaluation_episode_rows(evaluations: list[Row]) -> list[Row]:
     ]
 
 
+def action_rows(conditions: list[Condition]) -> list[Row]:
+    """One row per action of each condition (``ACTION_COLUMNS``)."""
+    tidy = []
+    for c in conditions:
+        info = condition_env(c).study
+        values = info.action_values
+        for i, action in enumerate(info.actions):
+            continuous = None if values is None else list(values[i])
+            row = (c.id, i, action.name, action.label.get("en", action.name), continuous)
+            tidy.append(dict(zip(ACTION_COLUMNS, row, strict=True)))
+    return tidy
+
+
 TABLE_MODELS: dict[str, Any] = {
     "studies": Study,
     "conditions": Condition,
@@ -144,6 +162,8 @@ def table_columns(name: str, table: list[Row]) -> list[str]:
         return ANSWER_COLUMNS
     if name == "evaluation_episodes":
         return EVALUATION_EPISODE_COLUMNS
+    if name == "condition_actions":
+        return ACTION_COLUMNS
     if name == "pre_session_checks":
         return CHECK_COLUMNS
     return list(table[0]) if table else []
@@ -164,6 +184,7 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
     return {
         "studies": rows(session, Study, lambda q: q.where(Study.id == study.id)),
         "conditions": rows(session, Condition, lambda q: q.where(Condition.study_id == study.id)),
+        "condition_actions": action_rows(list(study.conditions)),
         "participants": people,
         "pre_session_checks": check_rows(people),
         "questionnaire_responses": responses,

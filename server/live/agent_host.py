@@ -57,6 +57,17 @@ def observation_list(state: Any) -> list[float]:
     return np.asarray(state, dtype=np.float64).ravel().tolist()
 
 
+STORED_VALUES = 4096
+"""The most values an observation may have to be sent with its frame and stored with its step.
+Larger ones are pictures (an Atari screen has 100 800 values): they are stored as ``[]``, and a
+replay or the Minari export recovers them by re-executing the episode from its seed and actions."""
+
+
+def stored_observation(state: Any) -> list[float]:
+    """A state as its frame header and its step's row hold it (``[]`` for a picture)."""
+    return [] if np.size(state) > STORED_VALUES else observation_list(state)
+
+
 RETAIN = 5.0
 """Seconds the credit window keeps steps beyond the reaction window: a key press is stamped up
 to a round trip plus the display delay before the latest frame sent."""
@@ -96,7 +107,7 @@ class AgentHost:
             step=len(episode.steps),
             planned=planned,
             overlay=None if overlay is None else overlay.to_json(),
-            observation=tuple(observation_list(episode.view.state)),
+            observation=tuple(stored_observation(episode.view.state)),
             interactions_left=episode.interactions_left,
             png=self._png,
         )
@@ -168,7 +179,7 @@ class AgentHost:
         record = episode.advance(t)
         step = StepRow(
             index=record.step,
-            observation=observation_list(record.state),
+            observation=stored_observation(record.state),
             planned=int(record.planned),
             executed=int(record.executed),
             reward=float(record.reward),

@@ -15,9 +15,14 @@ import inspect
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
-from envs import env_class, make_env, study_info
+from envs import EnvSpec, env_class, resolve_env
 from envs.study import ActionInfo
-from server.studies.service import condition_kinds, condition_playout_ms, condition_veto
+from server.studies.service import (
+    condition_env,
+    condition_kinds,
+    condition_playout_ms,
+    condition_veto,
+)
 from server.studies.spec import KINDS
 
 if TYPE_CHECKING:
@@ -37,7 +42,9 @@ class LiveCondition:
     id: int
     position: int
     name: str
-    env: str
+    env: EnvSpec
+    """The env reference: one of the four, or any gymnasium env with its kwargs and study
+    fields."""
     algorithm: str
     hyperparameters: dict[str, Any]
     kinds: tuple[str, ...]
@@ -62,7 +69,7 @@ class LiveCondition:
     @classmethod
     def of(
         cls,
-        env: str,
+        env: str | EnvSpec,
         algorithm: str,
         interaction: str = "both",
         hyperparameters: dict[str, Any] | None = None,
@@ -70,7 +77,8 @@ class LiveCondition:
     ) -> LiveCondition:
         """A condition of ``env`` with the env's defaults, not stored in any study (for tests,
         benchmarks and tools); ``fields`` override any default."""
-        info = study_info(env)
+        env = resolve_env(env)
+        info = env.study
         veto = fields.pop("veto", info.veto)
         values: dict[str, Any] = {
             "id": 0,
@@ -131,23 +139,27 @@ class LiveCondition:
         return ", ".join(f"{i} ({a.name})" for i, a in enumerate(self.actions))
 
 
-def run_env(env: str, familiarization: bool) -> gym.Env:
+def run_env(env: str | EnvSpec, familiarization: bool) -> gym.Env:
     """A fresh env as a run plays it: the familiarization lifts the step limit where the env
-    takes one."""
+    takes one (a gymnasium env's own time limit, if it has one, stays)."""
+    env = resolve_env(env)
     kwargs = {}
-    if familiarization and "max_steps" in inspect.signature(env_class(env)).parameters:
+    if familiarization and (
+        not env.builtin or "max_steps" in inspect.signature(env_class(env.env)).parameters
+    ):
         kwargs["max_steps"] = FAMILIARIZATION_MAX_STEPS
-    return make_env(env, **kwargs)
+    return env.make(**kwargs)
 
 
 def live_condition(row: Condition) -> LiveCondition:
     """The live description of a condition's database row."""
-    info = study_info(row.env)
+    env = condition_env(row)
+    info = env.study
     return LiveCondition(
         id=row.id,
         position=row.position,
         name=row.name,
-        env=row.env,
+        env=env,
         algorithm=row.algorithm,
         hyperparameters=dict(row.hyperparameters),
         kinds=condition_kinds(row),

@@ -93,7 +93,7 @@ class LiveSession:
         c = self.condition
         return Welcome(
             participant=self.participant.code,
-            env=c.env,
+            env=c.env.name,
             title=c.title,
             kinds=c.kinds,
             actions=tuple(

@@ -14,6 +14,7 @@ from server.i18n import default_catalog
 from server.participants.check import LIMITS, CheckRecord, participant_check
 from server.participants.check_socket import check_endpoint
 from server.participants.recruiting import screen_out_page
+from server.studies.service import condition_env
 
 if TYPE_CHECKING:
     from server.participants.pages import View
@@ -69,7 +70,7 @@ def check_page(
             **common,
         )
     first = min(study.conditions, key=lambda c: c.position)
-    info = study_info(first.env)
+    info = study_info(condition_env(first))
     messages = json.dumps(check_bundle(view.lang), ensure_ascii=False).replace("</", "<\\/")
     return view.render(
         "check.html",

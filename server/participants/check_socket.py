@@ -32,7 +32,7 @@ from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
 from sqlalchemy.orm import Session
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
-from envs import make_env
+from envs import EnvSpec, make_env
 from envs.frames import FrameEncoder
 from server.db.models import Participant, Study
 from server.live.clock import ClockSync
@@ -59,6 +59,7 @@ from server.participants.check import (
     screen_out_unfit,
 )
 from server.participants.service import advance, current_page, participant_by_token
+from server.studies.service import condition_env
 
 REPORT_WAIT_S = 5.0
 """Seconds the page has for its report once asked."""
@@ -120,7 +121,7 @@ class CheckTarget:
 
     participant_id: int
     limits: CheckLimits
-    env: str
+    env: EnvSpec
     step_wait_ms: int
 
 
@@ -135,7 +136,7 @@ def find_checking(session: Session, token: str) -> CheckTarget:
         raise CheckRefusal("not_checking", f"the participant is on the {page.kind} page")
     study = session.get(Study, participant.study_id)
     first = min(study.conditions, key=lambda c: c.position)
-    return CheckTarget(participant.id, record.limits, first.env, first.step_wait_ms)
+    return CheckTarget(participant.id, record.limits, condition_env(first), first.step_wait_ms)
 
 
 def store_outcome(
@@ -158,7 +159,7 @@ def store_outcome(
     return decided
 
 
-def render_frames(env_name: str, n: int, seed: int) -> list[bytes]:
+def render_frames(env_name: EnvSpec, n: int, seed: int) -> list[bytes]:
     """``n`` successive frames (PNGs) of a fresh ``env_name`` stepped with random actions."""
     env = make_env(env_name)
     env.reset(seed=seed)

@@ -29,7 +29,7 @@ from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from jinja2 import Environment, FileSystemLoader, select_autoescape
 from sqlalchemy.orm import Session
 
-from envs import study_info
+from envs import ENVS, study_info
 from server.db.models import Condition, Participant, Study
 from server.deps import DbDep
 from server.forms.schema import (
@@ -65,7 +65,7 @@ from server.participants.service import (
     participant_pages,
     submit_page,
 )
-from server.studies.service import condition_kinds, get_study
+from server.studies.service import condition_env, condition_kinds, get_study
 
 TEMPLATES = Path(__file__).resolve().parents[2] / "web" / "templates"
 REDIRECT_DELAY_S = 5
@@ -270,9 +270,12 @@ def times(view: View, n: int) -> str:
 def instruction_texts(view: View, conditions: list[Condition], index: int) -> dict[str, Any]:
     """The instructions of the participant's ``index``-th condition, as the forms word them."""
     condition = conditions[index]
-    env = condition.env
+    info = study_info(condition_env(condition))
+    title = info.title.get(view.lang, info.title["en"])
+    # The four envs have their own texts; any other env the texts that name it by its title.
+    env = condition.env if condition.env in ENVS else "any_env"
     kinds = ["feedback", "advice"] if condition.interaction == "both" else [condition.interaction]
-    body = paragraphs(view.t(f"instructions.{env}.task"))
+    body = paragraphs(view.t(f"instructions.{env}.task", env=title))
     for kind in kinds:
         body += paragraphs(view.t(f"instructions.{env}.{kind}"))
     veto = "veto" in condition_kinds(condition)
@@ -298,7 +301,7 @@ def instruction_texts(view: View, conditions: list[Condition], index: int) -> di
         else view.t("instructions.runs_one")
     )
     faster = any(
-        c.env == env
+        c.env == condition.env
         and c.interaction == condition.interaction
         and c.step_wait_ms > condition.step_wait_ms
         for c in conditions[:index]
@@ -307,7 +310,7 @@ def instruction_texts(view: View, conditions: list[Condition], index: int) -> di
         body.insert(0, view.t(f"instructions.{env}.faster"))
     return {
         "headings": [view.t(f"instructions.heading.{kind}") for kind in kinds],
-        "env_title": study_info(env).title.get(view.lang, study_info(env).title["en"]),
+        "env_title": title,
         "body": body,
         "part": view.t("instructions.part", i=index + 1, n=len(conditions)),
     }
@@ -496,7 +499,7 @@ def render_page(
         return view.render("instructions.html", **texts, **common)
     if page.kind == "training":
         condition = conditions[page.condition or 0]
-        info = study_info(condition.env)
+        info = study_info(condition_env(condition))
         return view.render(
             "training.html",
             token=token,

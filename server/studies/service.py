@@ -7,7 +7,7 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, selectinload
 
-from envs import study_info
+from envs import EnvSpec, resolve_env, study_info
 from server.db.models import Condition, Study
 from server.studies.demo import DEMO_STUDY
 from server.studies.spec import KINDS, StudySpec
@@ -80,10 +80,17 @@ def list_studies(session: Session) -> list[Study]:
     return list(session.scalars(query))
 
 
+def condition_env(condition: Condition) -> EnvSpec:
+    """The env reference of a condition's row: its env with the file's env_kwargs and
+    env_study (checked when the study was stored)."""
+    return resolve_env(condition.env, condition.env_kwargs or {}, condition.env_study or {})
+
+
 def condition_veto(condition: Condition) -> bool:
     """Whether a participant may veto steps in ``condition``: as its study file says, else as
     its env does."""
-    return bool(study_info(condition.env).veto if condition.veto is None else condition.veto)
+    veto = study_info(condition_env(condition)).veto if condition.veto is None else condition.veto
+    return bool(veto)
 
 
 def condition_kinds(condition: Condition) -> tuple[str, ...]:
@@ -97,6 +104,8 @@ def describe_condition(condition: Condition) -> dict[str, Any]:
         "position": condition.position,
         "name": condition.name,
         "env": condition.env,
+        "env_kwargs": condition.env_kwargs or {},
+        "env_study": condition.env_study or {},
         "algorithm": condition.algorithm,
         "hyperparameters": condition.hyperparameters,
         "interaction": condition.interaction,

@@ -9,7 +9,8 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from agents.registry import ALGORITHMS, make_agent
-from envs import ENVS, study_info
+from agents.space_defaults import FeatureError
+from envs import EnvError, EnvSpec, resolve_env
 from server.forms.schema import Form, Text, templates
 
 InteractionKind = Literal["feedback", "advice", "both"]
@@ -41,7 +42,15 @@ class ConditionSpec(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     name: Annotated[str, Field(min_length=1, max_length=100)]
-    env: str
+    env: Annotated[str, Field(min_length=1, max_length=200)]
+    """One of the thesis's four (``mountain_car``, ...) or a gymnasium id, ``"module:EnvId"``
+    when a package registers it (``"minigrid:MiniGrid-DoorKey-5x5-v0"``, ``"CartPole-v1"``)."""
+    env_kwargs: dict[str, Any] = Field(default_factory=dict)
+    """Keywords of ``gymnasium.make`` (``[conditions.env_kwargs]``)."""
+    env_study: dict[str, Any] = Field(default_factory=dict)
+    """What the page and the teacher need that gymnasium does not say
+    (``[conditions.env_study]``: labels, keys, pace, success, discretisation;
+    docs/environments.md lists every field)."""
     algorithm: str
     hyperparameters: dict[str, Any] = Field(default_factory=dict)
     """Overrides of the algorithm's defaults on the env, e.g. ``{"a": {"alpha": 0.05}}``."""
@@ -65,10 +74,17 @@ class ConditionSpec(BaseModel):
     playout_max_ms: Annotated[int, Field(ge=0, le=60_000)] | None = None
     """The most ``adaptive`` delays a frame, ms; None: one step wait."""
 
+    @property
+    def env_spec(self) -> EnvSpec:
+        """The checked env reference of ``env``, ``env_kwargs`` and ``env_study``."""
+        return resolve_env(self.env, self.env_kwargs, self.env_study)
+
     @model_validator(mode="after")
     def _check(self) -> ConditionSpec:
-        if self.env not in ENVS:
-            raise ValueError(f"env: unknown environment {self.env!r}; known: {', '.join(ENVS)}")
+        try:
+            env = self.env_spec  # names the field at fault: env, env_kwargs or env_study.KEY
+        except EnvError as err:
+            raise ValueError(str(err)) from None
         if self.algorithm not in ALGORITHMS:
             raise ValueError(
                 f"algorithm: unknown algorithm {self.algorithm!r}; known: {', '.join(ALGORITHMS)}"
@@ -84,16 +100,21 @@ class ConditionSpec(BaseModel):
             if not math.isfinite(value):
                 raise ValueError(f"{path}: must be a finite number, got {value}")
         try:
-            # Building the agent checks every setting, down to each learner's arguments.
-            make_agent(self.algorithm, self.env, self.hyperparameters)
+            # Building the agent checks every setting, down to each learner's arguments, and
+            # whether the learners can take the env's observations at all.
+            make_agent(self.algorithm, env, self.hyperparameters)
+        except (EnvError, FeatureError) as err:  # they name their field themselves
+            raise ValueError(str(err)) from None
         except (ValueError, TypeError) as err:
             raise ValueError(f"hyperparameters: {err}") from None
         return self
 
     def resolved(self) -> dict[str, Any]:
         """The condition's columns with the env's defaults filled in."""
-        info = study_info(self.env)
+        info = self.env_spec.study
         data = self.model_dump()
+        data["env_kwargs"] = data["env_kwargs"] or None
+        data["env_study"] = data["env_study"] or None
         if data["step_wait_ms"] is None:
             data["step_wait_ms"] = info.step_wait_ms
         if data["interaction_limit"] == "env":

@@ -46,7 +46,7 @@ def test_template_settings_follow_the_thesis():
 @pytest.mark.parametrize(
     ("change", "message"),
     [
-        (('env = "taxi"', 'env = "taxl"'), "conditions[0].env: unknown environment 'taxl'"),
+        (('env = "taxi"', 'env = "taxl"'), "conditions[0].env: no environment 'taxl'"),
         (("runs = 1", "runs = 0"), "conditions[0].runs: Input should be greater than or equal"),
         (('interaction = "feedback"', 'interaction = "advice"'), "conditions[0].interaction: "),
         (("countdown_s = 3.0", "countdown = 3.0"), "conditions[0].countdown: Extra inputs"),

@@ -27,7 +27,7 @@ def test_env_defaults_fill_the_pace_and_the_limit():
 @pytest.mark.parametrize(
     ("fields", "says"),
     [
-        ({"env": "pong"}, "env: unknown environment 'pong'"),
+        ({"env": "pong"}, "env: no environment 'pong'"),
         ({"algorithm": "magic"}, "algorithm: unknown algorithm 'magic'"),
         ({"algorithm": "tamer", "interaction": "advice"}, "tamer does not learn from advice"),
         ({"hyperparameters": {"a": {"alhpa": 0.1}}}, "hyperparameters:"),

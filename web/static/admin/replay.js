@@ -315,7 +315,13 @@ async function load() {
   slider.max = String(T.frames.count - 1);
   const n = T.interactions.length;
   if (T.exact) {
-    status(`${T.frames.count} frames (${T.steps.length} steps and the state after the last), ${n} interactions.`);
+    const unchecked = T.checked
+      ? ""
+      : " The env's observations are pictures, which are not stored: the replay re-executes " +
+        "the seed and actions without a check that it retraces the episode.";
+    status(
+      `${T.frames.count} frames (${T.steps.length} steps and the state after the last), ${n} interactions.${unchecked}`,
+    );
   } else {
     status(
       `The replay is not exact: ${T.divergence.reason}. Frames from step ${T.divergence.step} on are ` +
