@@ -10,7 +10,9 @@ with ``FrameEncoder.encode_rgb`` (palette or RGB PNG, the generic path), the bas
 Pillow. *whole* compresses every frame's rows anew; *banded* is the live runs' encoder, which
 compresses again only the bands of rows that changed. *limit* is the speed-up an encoder that
 took no time at all would reach (the baseline's total over the render alone): where the render
-is most of the cost, no encoder reaches 3×. Run: ``python benchmarks/frames.py --frames 500``.
+is most of the cost, no encoder reaches 3×. Times are the CPU time of the measuring thread
+(``time.thread_time``), so that a machine shared with other work measures what each frame costs,
+not how long the process waited for a core. Run: ``python benchmarks/frames.py --frames 500``.
 """
 
 from __future__ import annotations
@@ -141,7 +143,7 @@ def measure_generic(case: Case, env: Any, frames: int, seed: int) -> Timings:
     # Warm-up: the palette is learned from the first frame, pygame's surface made once.
     whole.encode_rgb(env.render())
     t = Timings()
-    clock = time.perf_counter
+    clock = time.thread_time  # CPU time: what other processes on the machine take is not ours
     for k in range(frames):
         # Both sides call render(); which goes first alternates, so that neither always meets
         # the caches (MiniGrid's tiles) the other filled.
@@ -189,7 +191,7 @@ def measure(case: Case, env: Any, frames: int, seed: int) -> Timings:
 
     t = Timings()
     banded = FrameEncoder()
-    clock = time.perf_counter
+    clock = time.thread_time  # CPU time: what other processes on the machine take is not ours
     for _ in range(frames):
         start = clock()
         index, palette = env.render_indexed()

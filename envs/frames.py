@@ -96,6 +96,8 @@ def encode_png(env: Any) -> bytes:
 
 BAND_ROWS = 16
 """Rows deflated together by ``FrameEncoder``: a band is compressed again only when it changed."""
+BAND_BYTES = 8192
+"""The least bytes of index rows in a band of an env's ``render()`` frames (``encode_rgb``)."""
 _ZLIB_HEADER = b"\x78\x01"
 """A zlib stream's header: deflate, 32 kB window, fastest level, no dictionary."""
 _FINAL_BLOCK = b"\x03\x00"
@@ -178,12 +180,13 @@ class Bands:
         return b"".join((_ZLIB_HEADER, *self._blocks, _FINAL_BLOCK, struct.pack(">I", check)))
 
 
-def _rows_differ(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
-    """Which rows of two C-contiguous images of one shape differ (compared in wide words)."""
+def _words_differ(previous: np.ndarray, current: np.ndarray) -> tuple[np.ndarray, int]:
+    """Which words of each row of two C-contiguous images of one shape differ (H × words,
+    compared in the widest words a row divides into), and the bytes of a word."""
     row = previous.reshape(previous.shape[0], -1)
     width = next(k for k in (8, 4, 2, 1) if row.shape[1] % k == 0)
     word = np.dtype(f"<u{width}")
-    return (row.view(word) != current.reshape(row.shape).view(word)).any(axis=1)
+    return row.view(word) != current.reshape(row.shape).view(word), width
 
 
 def _runs(bands: Any) -> list[tuple[int, int]]:
@@ -267,45 +270,65 @@ class FrameEncoder:
             raise ValueError(f"an RGB frame must be H×W×3 uint8, got {rgb.dtype} {rgb.shape}")
         h, w, _ = rgb.shape
         if not self._frames or self._frames[0][1].shape != rgb.shape:
+            # Bands of at least BAND_BYTES of index rows: each band costs a Huffman table and
+            # a flush (some 15 µs), which a narrow frame's 16 rows do not repay.
+            rows = max(self.band_rows, -(-BAND_BYTES // (w + 1)))
+            self.bands = Bands(self.level, rows)
             self._frames = [frame_buffer(h, w), frame_buffer(h, w)]
             self.palette, self._plte = Palette(), b""
             self._raw = np.zeros((h, w + 1), dtype=np.uint8)
             np.copyto(self._frames[0][1], rgb)
             changed: Any = range(self.bands.count(h))
+            differ = None
         else:
             self._frames.reverse()  # the older buffer takes the new frame
             np.copyto(self._frames[0][1], rgb)
-            differ = _rows_differ(self._frames[1][1], self._frames[0][1])
-            changed = self.bands.changed(differ) if self.reuse else range(self.bands.count(h))
+            differ = _words_differ(self._frames[1][1], self._frames[0][1]) if self.reuse else None
+            changed = (
+                range(self.bands.count(h))
+                if differ is None
+                else self.bands.changed(differ[0].any(axis=1))
+            )
         pixels, frame = self._frames[0]
-        if self.palette is not None and not self._map(pixels, w, changed):
+        if self.palette is not None and not self._map(pixels, w, changed, differ):
             self.palette = None  # too many colours: RGB from now on
             self._raw = np.zeros((h, 3 * w + 1), dtype=np.uint8)
             changed = range(self.bands.count(h))
         if self.palette is None:
+            band_rows = self.bands.band_rows
             for first, last in _runs(changed):
-                rows = slice(first * self.band_rows, (last + 1) * self.band_rows)
+                rows = slice(first * band_rows, (last + 1) * band_rows)
                 self._raw[rows, 1:] = frame[rows].reshape(-1, 3 * w)
             return _rgb_png(self._raw, self.bands.idat(self._raw, changed, zlib.Z_DEFAULT_STRATEGY))
         if len(self._plte) != 3 * len(self.palette):
             self._plte = self.palette.to_bytes()
         return _palette_png(self._raw, self._plte, self.bands.idat(self._raw, changed))
 
-    def _map(self, pixels: np.ndarray, w: int, changed: Any) -> bool:
-        """Put the palette indices of the ``changed`` bands' pixels into the rows; False when
-        the colours no longer fit a palette."""
+    def _map(
+        self, pixels: np.ndarray, w: int, changed: Any, differ: tuple[np.ndarray, int] | None
+    ) -> bool:
+        """Put the palette indices of the ``changed`` bands' pixels into the rows (of each run
+        of bands only the columns where a pixel changed, by ``differ``; all without it); False
+        when the colours no longer fit a palette."""
         assert self.palette is not None and self._raw is not None
-        h = self._raw.shape[0]
+        h, band_rows = self._raw.shape[0], self.bands.band_rows
         for first, last in _runs(changed):  # one look-up per run of neighbouring bands
-            rows = range(first * self.band_rows, min(h, (last + 1) * self.band_rows))
-            keys = color_keys(pixels, w, rows)
+            rows = range(first * band_rows, min(h, (last + 1) * band_rows))
+            columns = range(w)
+            if differ is not None:  # the pixels the changed words cover (a word is 1-8 bytes)
+                words, size = differ
+                changed_words = np.flatnonzero(words[rows.start : rows.stop].any(axis=0))
+                left = int(changed_words[0]) * size // 3
+                right = min(w, -(-(int(changed_words[-1]) + 1) * size // 3))
+                columns = range(left, right)
+            keys = color_keys(pixels, w, rows, columns)
             index = self.palette.indices(keys)
             if index is None:
                 if not self.palette.add(keys):
                     return False
                 index = self.palette.indices(keys)
                 assert index is not None
-            self._raw[rows.start : rows.stop, 1:] = index.reshape(len(rows), w)
+            self._raw[rows.start : rows.stop, 1 + columns.start : 1 + columns.stop] = index
         return True
 
 

@@ -26,21 +26,25 @@ _MULTIPLIERS = tuple(
 colours in 65 536 slots, three in five do)."""
 
 
-def color_keys(pixels: np.ndarray, width: int, rows: range) -> np.ndarray:
-    """The colour of each pixel of ``rows`` as ``r << 8 | g << 16 | b << 24`` (uint32, flat).
+def color_keys(
+    pixels: np.ndarray, width: int, rows: range, columns: range | None = None
+) -> np.ndarray:
+    """The colour of each pixel of ``rows`` × ``columns`` (default: all) as
+    ``r << 8 | g << 16 | b << 24`` (uint32, one row of keys per row of pixels).
 
     ``pixels`` is a frame's RGB bytes, row after row, with one spare byte after the last pixel
     (``frame_buffer``): each key is read as the four bytes from its pixel's first on, the
     fourth (the next pixel's red, or the spare byte) shifted out.
     """
+    columns = range(width) if columns is None else columns
     if pixels.size < (rows.stop * width) * 3 + 1:
         raise ValueError("color_keys needs one spare byte after the frame's last pixel")
     words = np.ndarray(
-        (len(rows) * width,),
+        (len(rows), len(columns)),
         dtype="<u4",
         buffer=pixels,
-        offset=rows.start * width * 3,
-        strides=(3,),
+        offset=(rows.start * width + columns.start) * 3,
+        strides=(width * 3, 3),
     )
     return words << np.uint32(8)
 

@@ -244,7 +244,7 @@ def test_the_palette_never_gives_a_colour_it_does_not_hold_an_index():
     pixels, frame = frame_buffer(64, 64)
     rng = np.random.default_rng(3)
     frame[:] = rng.integers(0, 256, size=(64, 64, 3), dtype=np.uint8)
-    keys = color_keys(pixels, 64, range(0, 64))
+    keys = color_keys(pixels, 64, range(0, 64)).ravel()
     held = keys[:200]
     assert palette.add(held)
     np.testing.assert_array_equal(
