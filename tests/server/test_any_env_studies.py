@@ -3,12 +3,16 @@ the condition's env reference through the database, the worker's run and the Min
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
+from envs import make_env, resolve_env
 from server.admin.design import SpecError, spec_from_toml, spec_to_toml, templates
-from server.db.models import Condition
-from server.live.agent_host import AgentHost
+from server.db.models import Condition, Episode, Step, TrainingRun
+from server.export.minari import ConditionTrajectories, env_description, trajectory, write_minari
+from server.live.agent_host import AgentHost, stored_observation
 from server.live.condition import LiveCondition
 from server.live.worker_api import RunSpec
 from server.studies.service import condition_env, describe_condition
@@ -84,3 +88,68 @@ def test_a_stored_condition_keeps_its_env_reference_and_a_worker_runs_it():
     value = reference.continuous_action(advanced.step.executed)
     assert value == [(-1.0, 0.0, 1.0)[advanced.step.executed]]
     assert np.isfinite(advanced.step.reward)
+
+
+def played(env: Any, seed: int, steps: int) -> list[Step]:
+    """``steps`` random steps of ``env`` from ``reset(seed)``, as the live session stores them."""
+    state, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    rows = []
+    for k in range(steps):
+        action = int(env.action_space.sample())
+        after, reward, terminated, truncated, _ = env.step(action)
+        rows.append(
+            Step(
+                index=k,
+                observation=stored_observation(state),
+                executed=action,
+                reward=float(reward),
+                terminated=terminated,
+                truncated=truncated,
+            )
+        )
+        state = after
+    return rows
+
+
+def test_the_minari_export_holds_a_discretised_env_and_recovers_pictures(tmp_path, monkeypatch):
+    seed = int(np.random.default_rng().integers(1000))
+    print("seed", seed)
+    episode = Episode(id=1, seed=seed, number=1, index=0, outcome="reset", counted=True, ret=0.0)
+    run = TrainingRun(id=1, number=1)
+    throttle = resolve_env("MountainCarContinuous-v0", None, {"discretize": 3})
+    env = make_env(throttle)
+    steps = played(env, seed, 12)
+    found = trajectory(env, episode, steps, "ABC", run)
+    # The stored states and the final one the replay reached, as the learners saw them.
+    assert found.observations.shape == (13, 2)
+    assert found.metadata["final_observation"] == "replayed"
+    assert found.actions.tolist() == [s.executed for s in steps]
+    data = ConditionTrajectories(
+        dataset_id="coachable/throttle-advice-v0",
+        env_id=throttle.env,
+        env=throttle.name,
+        algorithm="advice",
+        description="throttle" + env_description(throttle),
+        episodes=[found],
+        spaces=(env.observation_space, env.action_space),
+    )
+    assert "2 = [1.0]" in data.description
+    write_minari(tmp_path, [data])
+    import minari
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset = minari.load_dataset("coachable/throttle-advice-v0")
+    (stored,) = list(dataset.iterate_episodes())
+    assert stored.actions.tolist() == [s.executed for s in steps]
+    np.testing.assert_allclose(stored.observations, found.observations)
+
+    # Pong's screens are stored as []: the export re-executes the episode for them.
+    pong = make_env(resolve_env("ale_py:ALE/Pong-v5", {"repeat_action_probability": 0.0}))
+    screens = played(pong, seed, 5)
+    assert all(s.observation == [] for s in screens)
+    found = trajectory(pong, episode, screens, "ABC", run)
+    assert found.observations.shape == (6, 210, 160, 3)
+    assert found.metadata["observations"] == "re-executed"
+    pong.reset(seed=seed)
+    np.testing.assert_array_equal(found.observations[1], pong.step(screens[0].executed)[0])
