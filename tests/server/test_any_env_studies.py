@@ -3,6 +3,7 @@ the condition's env reference through the database, the worker's run and the Min
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -10,10 +11,11 @@ import pytest
 
 from envs import make_env, resolve_env
 from server.admin.design import SpecError, spec_from_toml, spec_to_toml, templates
+from server.admin.replay import RecordedStep, re_execute
 from server.db.models import Condition, Episode, Step, TrainingRun
 from server.export.minari import ConditionTrajectories, env_description, trajectory, write_minari
 from server.live.agent_host import AgentHost, stored_observation
-from server.live.condition import LiveCondition
+from server.live.condition import LiveCondition, run_env
 from server.live.worker_api import RunSpec
 from server.studies.service import condition_env, describe_condition
 from server.studies.spec import ConditionSpec
@@ -153,3 +155,19 @@ def test_the_minari_export_holds_a_discretised_env_and_recovers_pictures(tmp_pat
     assert found.metadata["observations"] == "re-executed"
     pong.reset(seed=seed)
     np.testing.assert_array_equal(found.observations[1], pong.step(screens[0].executed)[0])
+
+
+def test_a_replay_says_plainly_when_a_gymnasium_env_does_not_retrace_its_episode():
+    reference = resolve_env("CartPole-v1")
+    env = run_env(reference, familiarization=False)
+    steps = played(env, 3, 6)
+    recorded = tuple(
+        RecordedStep(s.index, tuple(s.observation), 0, s.executed, s.reward, False, False, 0, 0, 0)
+        for s in steps
+    )
+    assert re_execute(run_env(reference, False), 3, recorded) is None  # it does retrace
+    # As an env would that draws on its own randomness: the stored step 4 is not reached again.
+    changed = (*recorded[:4], replace(recorded[4], observation=(9.0, 9.0, 9.0, 9.0)), recorded[5])
+    divergence = re_execute(run_env(reference, False), 3, changed)
+    assert divergence.step == 4
+    assert "CartPole-v1 does not retrace an episode from its seed and actions" in divergence.reason
