@@ -18,7 +18,7 @@ from PIL import Image
 from agents.agent import FusionAgent
 from agents.episode import Episode
 from agents.registry import make_agent
-from envs.frames import FrameEncoder
+from envs.frames import FrameEncoder, planned_overlay
 from envs.teachers.base import Interaction
 from server.live.condition import run_env
 from server.live.worker_api import (
@@ -57,6 +57,17 @@ def observation_list(state: Any) -> list[float]:
     return np.asarray(state, dtype=np.float64).ravel().tolist()
 
 
+STORED_VALUES = 4096
+"""The most values an observation may have to be sent with its frame and stored with its step.
+Larger ones are pictures (an Atari screen has 100 800 values): they are stored as ``[]``, and a
+replay or the Minari export recovers them by re-executing the episode from its seed and actions."""
+
+
+def stored_observation(state: Any) -> list[float]:
+    """A state as its frame header and its step's row hold it (``[]`` for a picture)."""
+    return [] if np.size(state) > STORED_VALUES else observation_list(state)
+
+
 RETAIN = 5.0
 """Seconds the credit window keeps steps beyond the reaction window: a key press is stamped up
 to a round trip plus the display delay before the latest frame sent."""
@@ -91,11 +102,12 @@ class AgentHost:
         if render:
             self._png = self.encode(self.env)
         planned = self.agent.planned
+        overlay = planned_overlay(self.env, planned)
         return Frame(
             step=len(episode.steps),
             planned=planned,
-            overlay=self.env.planned_overlay(planned).to_json(),
-            observation=tuple(observation_list(episode.view.state)),
+            overlay=None if overlay is None else overlay.to_json(),
+            observation=tuple(stored_observation(episode.view.state)),
             interactions_left=episode.interactions_left,
             png=self._png,
         )
@@ -167,7 +179,7 @@ class AgentHost:
         record = episode.advance(t)
         step = StepRow(
             index=record.step,
-            observation=observation_list(record.state),
+            observation=stored_observation(record.state),
             planned=int(record.planned),
             executed=int(record.executed),
             reward=float(record.reward),
