@@ -32,6 +32,23 @@ def test_thesis_templates_validate_and_round_trip(slug):
     assert spec_from_toml(spec_to_toml(spec)) == spec
 
 
+@pytest.mark.parametrize("slug", sorted(THESIS_STUDIES))
+def test_thesis_templates_have_a_neutral_title_and_description_in_each_language(slug):
+    spec = spec_from_toml(templates()[slug])
+    assert isinstance(spec.title, dict) and isinstance(spec.description, dict)
+    for texts in (spec.title, spec.description):
+        assert sorted(texts) == sorted(spec.languages) == ["de", "en"]
+        for text in texts.values():
+            # Never the researcher's name of the study, nor a condition a participant would
+            # then know of (the algorithms, advice against feedback, the speeds).
+            assert spec.name not in text
+            words = {w.strip(".,").lower() for w in text.split()}
+            for name in [c.name for c in spec.conditions] + [c.algorithm for c in spec.conditions]:
+                assert not set(name.lower().split()) <= words, (name, text)
+            assert not {"tamer", "advice", "feedback", "slow", "fast", "expert"} & words, text
+    assert spec.title["en"] != spec.title["de"]
+
+
 def test_template_settings_follow_the_thesis():
     taxi = spec_from_toml(templates()["taxi-slow-fast"])
     assert [c.step_wait_ms for c in taxi.conditions] == [1200, 1200, 800, 800]
@@ -161,6 +178,12 @@ def test_study_options_are_stored_and_round_trip(app):
     assert stored.questionnaires == {"final": "final_taxi"}
 
 
+def without_texts(text: str) -> str:
+    """A study file without its participant-facing title and description (to set others)."""
+    lines = text.splitlines()
+    return "\n".join(s for s in lines if not s.startswith(("title = ", "description = "))) + "\n"
+
+
 @pytest.mark.parametrize(
     ("change", "message"),
     [
@@ -175,7 +198,7 @@ def test_study_options_are_stored_and_round_trip(app):
     ],
 )
 def test_study_option_typos_name_the_field(change, message):
-    text = templates()["mountain-car-2"].replace(
+    text = without_texts(templates()["mountain-car-2"]).replace(
         'condition_order = "random"', f'condition_order = "random"\n{change}'
     )
     with pytest.raises(SpecError) as err:
@@ -190,10 +213,7 @@ description = { en = "Help a small car reach a flag.", de = "Helfen Sie einem Au
 
 
 def test_titles_and_descriptions_per_language_round_trip_through_the_dashboard(app, admin_client):
-    text = templates()["mountain-car-2"].replace(
-        'description = "Teach a car', 'note = "Teach a car', 1
-    )
-    text = "\n".join(line for line in text.splitlines() if not line.startswith("note = ")) + "\n"
+    text = without_texts(templates()["mountain-car-2"])
     text = text.replace('condition_order = "random"', 'condition_order = "random"' + TITLES, 1)
     created = admin_client.post(
         "/admin/studies", data={"toml": text, "csrf_token": admin_client.csrf}
