@@ -456,13 +456,19 @@ def test_replay_player_and_monitor_in_chromium(recorded, browser):
         counter.filter(has_text="0 / ").wait_for()
         # Every feedback is drawn on the timeline, as ▲ good or ▼ bad.
         assert tab.locator("svg#timeline .mark.good, svg#timeline .mark.bad").count() == marks
-        # Every mark that appears on the frame while the episode plays.
+        # Every mark that appears while the episode plays, and where, against the frame.
         tab.evaluate(
             """() => {
               window.reached = [];
+              window.markBoxes = [];
+              const canvas = document.getElementById("canvas");
               new MutationObserver((changes) => {
-                for (const c of changes) {
-                  for (const n of c.addedNodes) window.reached.push(n.textContent);
+                for (const c of changes) for (const n of c.addedNodes) {
+                  window.reached.push(n.textContent);
+                  if (!n.isConnected) continue; // replaced already: never on screen
+                  const [b, f] = [n.getBoundingClientRect(), canvas.getBoundingClientRect()];
+                  window.markBoxes.push({ badge: [b.left, b.top, b.right, b.bottom],
+                                          canvas: [f.left, f.top, f.right, f.bottom] });
                 }
               }).observe(document.getElementById("badges"), { childList: true });
             }"""
@@ -471,17 +477,26 @@ def test_replay_player_and_monitor_in_chromium(recorded, browser):
         tab.wait_for_function(
             "() => parseInt(document.getElementById('step-counter').textContent, 10) >= 3"
         )
-        # Feedback shows on the frame when the playback reaches its corrected time.
+        # Feedback shows under the frame when the playback reaches its corrected time.
         tab.wait_for_function("() => window.reached.some((t) => /good|bad/.test(t))")
         tab.keyboard.press("Home")  # stops, back to the first frame
         assert counter.text_content().startswith("0 / ")
         tab.keyboard.press("ArrowRight")
         assert counter.text_content().startswith("1 / ")
-        # Paused on a press's frame (a click on its row), its mark is on the frame.
+        # Paused on a press's frame (a click on its row), its mark is under the frame.
         tab.locator("#events tbody tr").first.click()
         first_mark = tab.locator("[data-testid=frame-mark]").first
         first_mark.wait_for()
         assert first_mark.text_content() in ("+ good", "− bad")
+        # Each mark is shown beside the frame, never on it (where it covered what was pressed on).
+        boxes = tab.evaluate("() => window.markBoxes")
+        assert boxes
+        for box in boxes:
+            left, top, right, bottom = box["badge"]
+            c_left, c_top, c_right, c_bottom = box["canvas"]
+            assert right > left and bottom > top, "the mark is shown"
+            overlaps = left < c_right and right > c_left and top < c_bottom and bottom > c_top
+            assert not overlaps, box
         # The monitor shows the participant who is training now.
         tab.goto(f"{server.url}/admin/monitor")
         row = tab.locator(f'tr[data-participant="{pid}"]')

@@ -114,7 +114,7 @@ function hud(k) {
   $("hud-credited").textContent = credited.length ? credited.join("; ") : "–";
 }
 
-/** On the frame: while playing, the marks just reached; paused, those pressed on this frame. */
+/** Under the frame: while playing, the marks just reached; paused, those pressed on this frame. */
 function badges(k) {
   const shown = state.playing
     ? T.interactions.filter((i) => i.t <= state.clock && state.clock - i.t < HOLD)
