@@ -133,6 +133,8 @@ class Study(Base):
     """``q`` or ``fused``: which model the evaluation plays."""
     fullscreen: Mapped[bool] = mapped_column(Boolean, default=False)
     """Whether the training page asks the participant to go fullscreen before training."""
+    pause_when_hidden: Mapped[bool] = mapped_column(Boolean, default=False)
+    """Whether the episode pauses while the participant's training page is hidden."""
     pilot_speed: Mapped[float] = mapped_column(default=1.0)
     """How much faster than the study's pace its pilot participants train (their step wait,
     countdown and playout delay are divided by it: ``LiveCondition.faster``); 1: at the pace."""
@@ -320,8 +322,12 @@ class Episode(Base):
     window minimised), from its ``AttentionEvent`` rows."""
     idle_s: Mapped[float] = mapped_column(default=0.0)
     """Seconds of the episode within spans without any input longer than ``attention_idle_s``."""
+    paused_s: Mapped[float] = mapped_column(default=0.0)
+    """Seconds of the episode during which it was paused because the page was hidden (studies
+    with ``pause_when_hidden``), from its ``pause``/``resume`` attention events."""
     attention_events: Mapped[int] = mapped_column(Integer, default=0)
-    """The page's attention events during the episode (hidden, blur, fullscreen left, idle)."""
+    """The page's attention events during the episode (hidden, blur, fullscreen left, idle,
+    and the pauses while hidden)."""
 
 
 class Step(Base):
@@ -400,7 +406,9 @@ class AttentionEvent(Base):
     """The episode running at the event's corrected time; None: between episodes."""
     kind: Mapped[str] = mapped_column(String(24))
     """``hidden``, ``visible``, ``blur``, ``focus``, ``fullscreen_exit``, ``fullscreen_enter``,
-    ``idle_start`` (the last input, once the idle limit has passed), ``idle_end``."""
+    ``idle_start`` (the last input, once the idle limit has passed), ``idle_end``; and, stored
+    by the live session of a study with ``pause_when_hidden``, ``pause`` and ``resume``: when
+    its episodes stopped for a hidden page and went on (at the server's receive time)."""
     t_browser: Mapped[float] = mapped_column()
     t_server: Mapped[float] = mapped_column()
     """The event on the server's clock: the browser time mapped with the run's clock offset,
@@ -528,3 +536,19 @@ class LivePresence(Base):
     """What the monitor shows of the session (``server.admin.monitor.session_figures``)."""
     updated: Mapped[float] = mapped_column()
     """Seconds on the server's clock when the figures were taken."""
+
+
+class CheckClaim(Base):
+    """A pre-session check being measured now, by whichever server process holds its socket:
+    one check of a participant at a time, across every process on the database."""
+
+    __tablename__ = "check_claim"
+
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), primary_key=True
+    )
+    holder: Mapped[str] = mapped_column(String(32))
+    """The check's own random id (its socket's), which alone may release the claim."""
+    expires: Mapped[float] = mapped_column()
+    """Server seconds after which the claim lapses (a process killed mid-check holds it no
+    longer than a check can last)."""

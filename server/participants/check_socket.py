@@ -34,6 +34,7 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from envs import make_env
 from envs.frames import FrameEncoder
+from server.db.engine import StorageError
 from server.db.models import Participant, Study
 from server.live.clock import ClockSync
 from server.live.protocol import (
@@ -58,6 +59,7 @@ from server.participants.check import (
     participant_check,
     screen_out_unfit,
 )
+from server.participants.check_claim import CLAIM_MARGIN_S, claim_check, release_check
 from server.participants.service import advance, current_page, participant_by_token
 
 REPORT_WAIT_S = 5.0
@@ -329,20 +331,19 @@ async def _drive(out: Sender, run: CheckRun, db: Any, now: Callable[[], float]) 
     await out.websocket.close(CLOSE_NORMAL)
 
 
-def running_checks(app_state: Any) -> set[int]:
-    """The participants whose check this process is measuring now."""
-    running = getattr(app_state, "checks_running", None)
-    if running is None:
-        running = app_state.checks_running = set()
-    return running
+def claim_lasts(limits: CheckLimits) -> float:
+    """Seconds a check's claim holds: the longest its schedule runs, and a margin."""
+    return PING_LEAD_S + limits.seconds + PAINT_GRACE_S + REPORT_WAIT_S + CLAIM_MARGIN_S
 
 
 async def check_endpoint(websocket: WebSocket) -> None:
     """Serve one check page over its WebSocket until the check ends or the page goes; one check
-    of a participant at a time (a second page of theirs is refused ``check_running``)."""
+    of a participant at a time, on whichever process (a second page of theirs is refused
+    ``check_running``: ``server.participants.check_claim``)."""
     state = websocket.app.state
     settings, db, clock = state.settings, state.db, state.clock
     out = Sender(websocket)
+    holder = secrets.token_hex(8)
     await websocket.accept()
     try:
         text = await asyncio.wait_for(websocket.receive_text(), settings.hello_timeout)
@@ -350,7 +351,8 @@ async def check_endpoint(websocket: WebSocket) -> None:
         if not isinstance(hello, Hello):
             raise CheckRefusal("not_hello", "the first message must be a hello")
         target = await db.run(find_checking, hello.token)
-        if target.participant_id in running_checks(state):
+        lasts = claim_lasts(target.limits)
+        if not await db.run(claim_check, target.participant_id, holder, clock.now(), lasts):
             raise CheckRefusal("check_running", "another page of the participant is checking")
     except TimeoutError:
         await out.refuse("no_hello", "no hello within the time")
@@ -360,7 +362,6 @@ async def check_endpoint(websocket: WebSocket) -> None:
         return
     except (WebSocketDisconnect, RuntimeError, KeyError):
         return
-    running_checks(state).add(target.participant_id)
     run = CheckRun(target, settings.ws_time_tolerance)
     driver = asyncio.create_task(_drive(out, run, db, clock.now))
     try:
@@ -382,4 +383,5 @@ async def check_endpoint(websocket: WebSocket) -> None:
             driver.cancel()
         with contextlib.suppress(asyncio.CancelledError, WebSocketDisconnect, RuntimeError):
             await driver
-        running_checks(state).discard(target.participant_id)
+        with contextlib.suppress(StorageError):  # else the claim lapses by itself
+            await db.run(release_check, target.participant_id, holder)

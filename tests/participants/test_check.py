@@ -7,6 +7,7 @@ from __future__ import annotations
 import asyncio
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -15,7 +16,7 @@ from sqlalchemy import select
 
 from server.admin.accounts import create_admin
 from server.admin.design import SpecError, spec_from_toml, spec_to_toml
-from server.db.models import Participant
+from server.db.models import CheckClaim, Participant
 from server.export.tables import table_columns, tables_for_slug
 from server.i18n import t
 from server.participants.check import (
@@ -26,6 +27,7 @@ from server.participants.check import (
     late_frames,
     percentile,
 )
+from server.participants.check_claim import claim_check, release_check
 from server.participants.check_client import CheckVisit, take_check
 from server.pilot.runner import PilotTarget, pilot_participant
 from server.studies.service import create_study
@@ -47,8 +49,13 @@ LIMITS = {
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    running = start_server(tmp_path_factory.mktemp("check") / "coachable.db")
+def db_path(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("check") / "coachable.db"
+
+
+@pytest.fixture(scope="module")
+def server(db_path: Path) -> Iterator[LiveServer]:
+    running = start_server(db_path)
     for slug, check in (("checked", LIMITS), ("unchecked", {})):
         spec = StudySpec(
             slug=slug,
@@ -289,16 +296,45 @@ def test_a_pilot_takes_the_check_and_the_rest_of_the_study(server: LiveServer) -
     assert record.figures.page_rtt_p50_ms is not None
 
 
-def test_a_second_page_of_a_participant_being_checked_is_refused(server: LiveServer) -> None:
+def test_a_second_page_of_a_participant_being_checked_is_refused_by_any_process(
+    server: LiveServer, db_path: Path
+) -> None:
+    # A second server on the same database: behind a proxy, a participant's second tab may
+    # reach either process (the check needs nothing of the live sessions: none are started).
+    other = start_server(db_path, lifespan="off")
+    try:
+        token, _ = join_consented(server, "checked")
+        here = f"ws://127.0.0.1:{server.port}/ws/check"
+        there = f"ws://127.0.0.1:{other.port}/ws/check"
+
+        async def pages() -> tuple[CheckVisit, CheckVisit, CheckVisit]:
+            first = asyncio.create_task(take_check(here, token))
+            await asyncio.sleep(0.5)  # the first page is being pinged
+            second, third = await asyncio.gather(take_check(there, token), take_check(here, token))
+            return await first, second, third
+
+        first, second, third = asyncio.run(pages())
+        assert second.result is not None and second.result["code"] == "check_running"
+        assert third.result is not None and third.result["code"] == "check_running"
+        assert first.result is not None and first.result["passed"] is True
+        # The check is decided and its claim released: the other process now says so.
+        later = asyncio.run(take_check(there, token))
+        assert later.result is not None and later.result["code"] == "not_checking"
+        assert not server.db.call(lambda s: s.get(CheckClaim, stored(server, token).id))
+    finally:
+        other.stop()
+
+
+def test_a_claim_lapses_and_only_its_holder_releases_it(server: LiveServer) -> None:
     token, _ = join_consented(server, "checked")
-    url = f"ws://127.0.0.1:{server.port}/ws/check"
-
-    async def both() -> tuple[CheckVisit, CheckVisit]:
-        first = asyncio.create_task(take_check(url, token))
-        await asyncio.sleep(0.5)  # the first page is being pinged
-        second = await take_check(url, token)
-        return await first, second
-
-    first, second = asyncio.run(both())
-    assert second.result is not None and second.result["code"] == "check_running"
-    assert first.result is not None and first.result["passed"] is True
+    pid = stored(server, token).id
+    db = server.db
+    assert db.call(claim_check, pid, "first", 100.0, 10.0)
+    assert not db.call(claim_check, pid, "second", 109.0, 10.0)
+    db.call(release_check, pid, "second")  # not the holder: nothing changes
+    assert not db.call(claim_check, pid, "second", 109.5, 10.0)
+    # A process killed mid-check never releases: its claim lapses after the time it took.
+    assert db.call(claim_check, pid, "second", 110.5, 10.0)
+    db.call(release_check, pid, "second")
+    assert db.call(claim_check, pid, "third", 111.0, 10.0)
+    db.call(release_check, pid, "third")

@@ -55,11 +55,13 @@ class LiveServer:
         assert not self.thread.is_alive(), "the server did not stop"
 
 
-def start_server(db_path: Path, **overrides: Any) -> LiveServer:
+def start_server(db_path: Path, lifespan: str = "auto", **overrides: Any) -> LiveServer:
     """uvicorn with a fresh app on a free loopback port, in a background thread.
 
     ``db_path`` names the database: the SQLite file, or on a PostgreSQL run the database made
     for it (``tests.database``); a second server on the same path finds the first one's data.
+    ``lifespan="off"`` starts no workers and no live hub: a process quick to start for what
+    needs only the database (the pre-session check, the pages).
     """
     sock = socket.socket()
     sock.bind(("127.0.0.1", 0))
@@ -69,7 +71,11 @@ def start_server(db_path: Path, **overrides: Any) -> LiveServer:
     settings = Settings(**database_settings(db_path), **{**defaults, **overrides})
     app = create_app(settings)
     config = uvicorn.Config(
-        app, log_level="warning", **settings.websocket_options, **connection_options(settings)
+        app,
+        log_level="warning",
+        lifespan=lifespan,
+        **settings.websocket_options,
+        **connection_options(settings),
     )
     server = uvicorn.Server(config)
     thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
