@@ -118,6 +118,7 @@ def spec_of_study(study: Study) -> StudySpec:
         screen_out_code=study.screen_out_code,
         screen_out_url=study.screen_out_url,
         fullscreen=study.fullscreen,
+        pause_when_hidden=study.pause_when_hidden,
         check={"enabled": True, **study.pre_check} if study.pre_check else {},
         evaluation={"episodes": study.evaluation_episodes, "model": study.evaluation_model},
         conditions=[

@@ -58,6 +58,8 @@ class LiveCondition:
     has_success: bool
     playout_max_ms: int | None = None
     """The most the page's playout buffer delays a frame, ms; None: the buffer is off."""
+    pause_when_hidden: bool = False
+    """The study's ``pause_when_hidden``: the steps wait while the page says it is hidden."""
 
     @classmethod
     def of(
@@ -165,4 +167,5 @@ def live_condition(row: Condition) -> LiveCondition:
         feedback_keys=dict(info.feedback_keys),
         has_success=info.has_success,
         playout_max_ms=condition_playout_ms(row),
+        pause_when_hidden=row.study.pause_when_hidden,
     )

@@ -143,12 +143,32 @@ class Finish(_Message):
     t: BrowserTime
 
 
-AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Reset | Finish
+class Visibility(_Message):
+    """The page was hidden (another tab, the window minimised) or shown again at ``t``; sent
+    where the welcome says ``pause_when_hidden``: the steps wait while the page is hidden."""
+
+    type: Literal["visibility"]
+    hidden: bool
+    t: BrowserTime
+
+
+AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Reset | Finish | Visibility
 BrowserMessage = Annotated[AnyBrowserMessage, Field(discriminator="type")]
 InteractionMessage = Feedback | Advice | Veto
-EventMessage = Feedback | Advice | Veto | Reset | Finish
-"""What a participant does (a key press or a click): counted against the event rate limit."""
-BROWSER_TYPES = ("hello", "pong", "shown", "feedback", "advice", "veto", "reset", "finish")
+EventMessage = Feedback | Advice | Veto | Reset | Finish | Visibility
+"""What a participant does (a key press, a click, a change of tab): counted against the event
+rate limit."""
+BROWSER_TYPES = (
+    "hello",
+    "pong",
+    "shown",
+    "feedback",
+    "advice",
+    "veto",
+    "reset",
+    "finish",
+    "visibility",
+)
 
 _browser = TypeAdapter(BrowserMessage)
 
@@ -240,6 +260,8 @@ class Welcome(_Message):
     playout_max_ms: int | None
     """The most the page's playout buffer delays a frame, ms; None: no buffer, every frame is
     painted as soon as it is decoded."""
+    pause_when_hidden: bool = False
+    """The page says ``visibility`` when it is hidden or shown: the steps wait while hidden."""
 
 
 class Ping(_Message):

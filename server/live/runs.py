@@ -46,6 +46,9 @@ class Page(Protocol):
     @property
     def connected(self) -> bool: ...
 
+    @property
+    def watched(self) -> bool: ...
+
     async def wait_connected(self) -> Connection: ...
 
     async def send(self, message: BaseModel) -> None: ...
@@ -225,7 +228,7 @@ class RunLoop:
             if self._command is not None:
                 command, self._command = self._command, None
                 return command
-            if not self.session.connected:
+            if not self.session.watched:
                 return "paused"
             delay = deadline - self.services.clock.now()
             if delay <= 0:

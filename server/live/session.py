@@ -7,19 +7,23 @@ the researchers' live views (``server.live.viewers``) and the state the monitor 
 (``server.live.status``). The worker holds env, agent and ``Episode``.
 
 If the page goes away the steps wait (the episode is paused) until it comes back; after the
-grace period the task ends and the run resumes later from its last checkpoint.
+grace period the task ends and the run resumes later from its last checkpoint. In a study with
+``pause_when_hidden`` they also wait while the page says it is hidden (``server.live.hidden``).
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 from typing import TYPE_CHECKING, Any
 
 from pydantic import BaseModel
 
+from agents.refusal import Refusal
 from server.db.engine import StorageError
 from server.live import store
+from server.live.hidden import HiddenPause
 from server.live.intake import Intake
 from server.live.protocol import (
     CLOSE_REPLACED,
@@ -28,6 +32,7 @@ from server.live.protocol import (
     Fatal,
     Hello,
     TrainingEnd,
+    Visibility,
     Welcome,
 )
 from server.live.recorder import Recorder
@@ -78,6 +83,7 @@ class LiveSession:
         self.task: asyncio.Task[None] | None = None
         self.resent: list[BaseModel] = []
         """Messages that describe the current phase, sent again to a returning page."""
+        self.hidden = HiddenPause(participant.id, services.db)
         self._connected = asyncio.Event()
         self._grace: asyncio.TimerHandle | None = None
 
@@ -87,6 +93,11 @@ class LiveSession:
     def connected(self) -> bool:
         """True while a page is attached."""
         return self.connection is not None and self.connection.open
+
+    @property
+    def watched(self) -> bool:
+        """True while a page is attached and not hidden: the steps go on."""
+        return self.connected and not self.hidden.hidden
 
     def welcome(self, resumed: bool) -> Welcome:
         """What a page needs to know about the condition."""
@@ -119,6 +130,7 @@ class LiveSession:
             resumed=resumed,
             t=self.services.clock.now() * 1000.0,
             playout_max_ms=c.playout_max_ms,
+            pause_when_hidden=c.pause_when_hidden,
         )
 
     async def attach(self, page: Connection, hello: Hello) -> None:
@@ -142,6 +154,12 @@ class LiveSession:
         if self.connection is not page:
             return
         self.connection = None
+        if self.hidden.hidden:
+            # The pause for the hidden page ends: the episode waits as for any page that is gone.
+            now, offset = self.services.clock.now(), 0.0
+            with contextlib.suppress(RuntimeError, ArithmeticError):
+                offset = page.sync.offset()
+            self.hidden.change(False, now + offset, now)
         self._interrupted()
         self._connected.clear()
         self.runs.wake()
@@ -170,8 +188,26 @@ class LiveSession:
 
     def receive(self, message: Any, received: float, page: Connection) -> None:
         """One message from the attached page, stamped with its arrival time."""
-        if page is self.connection:
+        if page is not self.connection:
+            return
+        if isinstance(message, Visibility):
+            self._visibility(message, received, page)
+        else:
             self.intake.receive(message, received, page)
+
+    def _visibility(self, message: Visibility, received: float, page: Connection) -> None:
+        """The page was hidden or shown: the steps wait, or go on (``pause_when_hidden``)."""
+        if not self.condition.pause_when_hidden:
+            text = "this study does not pause while the page is hidden"
+            page.refuse(ErrorMessage(code=Refusal.NOT_ALLOWED, message=text), received)
+            return
+        if not self.hidden.change(message.hidden, message.t / 1000.0, received):
+            return
+        if message.hidden:
+            self._connected.clear()
+        else:
+            self._connected.set()
+        self.runs.wake()
 
     @property
     def events_in_flight(self) -> set[asyncio.Task[Any]]:
@@ -179,16 +215,18 @@ class LiveSession:
         return self.intake.in_flight
 
     async def wait_connected(self) -> Connection:
-        """The attached page, once its clock is synced; waits while there is none."""
+        """The attached page, once its clock is synced; waits while there is none (or it is
+        hidden, where the study pauses for that)."""
         while True:
             await self._connected.wait()
             page = self.connection
-            if page is None or not page.open:
-                # A socket that failed counts as gone until a page attaches again.
+            if page is None or not page.open or self.hidden.hidden:
+                # A socket that failed counts as gone until a page attaches again; a hidden
+                # page, until it is shown.
                 self._connected.clear()
                 continue
             await page.wait_synced()
-            if page is self.connection and page.open:
+            if page is self.connection and page.open and not self.hidden.hidden:
                 return page
 
     async def send(self, message: BaseModel) -> None:

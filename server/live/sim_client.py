@@ -296,6 +296,11 @@ class SimulatedPage:
 
     # -- what the participant does ---------------------------------------------------------------
 
+    def visibility(self, hidden: bool) -> None:
+        """The page is hidden (another tab) or shown again: say so, as the training page does in
+        a study with ``pause_when_hidden``."""
+        self.send({"type": "visibility", "hidden": hidden, "t": self.browser_time() * 1000.0})
+
     def press(self, type: str, **fields: Any) -> Press:  # noqa: A002 - the protocol's name
         """Press a key now: send the event with the browser time and the frame on screen."""
         local = self.local()

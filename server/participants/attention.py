@@ -9,6 +9,12 @@ time, its receive time and its time on the server's clock (mapped with the parti
 latest clock offset, as the live session estimated it; the receive time where there is none),
 and credited to the episode running then. Each episode's ``hidden_s``, ``idle_s`` and
 ``attention_events`` are recomputed from the participant's events whenever one arrives.
+
+In a study with ``pause_when_hidden`` the live session adds its own two kinds
+(``store_pause``): ``pause`` when the page said over the live socket that it is hidden and the
+steps began to wait, ``resume`` when it was shown again (or went away: the episode then waits
+as for any page that is gone), both at the server's receive time; the spans between them are
+each episode's ``paused_s``.
 """
 
 from __future__ import annotations
@@ -33,7 +39,13 @@ AttentionKind = Literal[
     "idle_start",
     "idle_end",
 ]
-SPANS = {"hidden": ("hidden", "visible"), "idle": ("idle_start", "idle_end")}
+PauseKind = Literal["pause", "resume"]
+"""What the live session stores of a study with ``pause_when_hidden``."""
+SPANS = {
+    "hidden": ("hidden", "visible"),
+    "idle": ("idle_start", "idle_end"),
+    "paused": ("pause", "resume"),
+}
 """The spans an episode's seconds count: what opens and what closes each."""
 
 router = APIRouter(tags=["participants"])
@@ -113,10 +125,12 @@ def recompute(session: Session, participant_id: int, now: float) -> None:
         )
     )
     hidden, idle = spans(events, "hidden", now), spans(events, "idle", now)
+    paused = spans(events, "paused", now)
     for episode in _episodes(session, participant_id):
         end = episode.t_ended if episode.t_ended is not None else now
         episode.hidden_s = overlap(hidden, episode.t_started, end)
         episode.idle_s = overlap(idle, episode.t_started, end)
+        episode.paused_s = overlap(paused, episode.t_started, end)
         episode.attention_events = sum(e.episode_id == episode.id for e in events)
 
 
@@ -142,6 +156,27 @@ def store_report(session: Session, participant_id: int, report: Report, received
     session.flush()
     recompute(session, participant_id, received)
     return len(report.events)
+
+
+def store_pause(
+    session: Session, participant_id: int, kind: PauseKind, t_browser: float, received: float
+) -> None:
+    """Store a pause of the live session for a hidden page, or its end, at ``received`` (the
+    server's clock: when the steps began to wait, or went on), credited to its episode."""
+    episode = episode_at(_episodes(session, participant_id), received)
+    session.add(
+        AttentionEvent(
+            participant_id=participant_id,
+            episode_id=None if episode is None else episode.id,
+            kind=kind,
+            t_browser=t_browser,
+            t_server=received,
+            t_received=received,
+            clock_offset=None,
+        )
+    )
+    session.flush()
+    recompute(session, participant_id, received)
 
 
 def page_settings(session: Session, participant_id: int, idle_s: float) -> dict[str, Any]:

@@ -191,6 +191,10 @@ class StudySpec(BaseModel):
     """Where a screened-out participant is sent; placeholders as in ``redirect_url``."""
     fullscreen: bool = False
     """Ask the participant to go fullscreen before training (leaving it is recorded anyway)."""
+    pause_when_hidden: bool = False
+    """Pause the episode while the participant's training page is hidden (another tab, the
+    window minimised) and go on when it is shown again; the pauses are stored with the
+    attention events (hiding the page is recorded either way)."""
     evaluation: EvaluationSpec = Field(default_factory=EvaluationSpec)
     check: CheckSpec = Field(default_factory=CheckSpec)
     """The pre-session check of connection and display (``[check]``); off unless enabled."""

@@ -34,6 +34,7 @@ from server.live.protocol import (
     Reset,
     Shown,
     Veto,
+    Visibility,
     parse_browser_message,
 )
 from tests.hostile.conftest import BackgroundPage, RawPage
@@ -49,6 +50,7 @@ MODELS = {
     "veto": Veto,
     "reset": Reset,
     "finish": Finish,
+    "visibility": Visibility,
 }
 FIELDS = {
     "hello": {"token": "text", "resume": "bool", "last_seq": "seq?"},
@@ -59,6 +61,7 @@ FIELDS = {
     "veto": {"id": "text", "t": "time", "frame": "seq?"},
     "reset": {"t": "time"},
     "finish": {"t": "time"},
+    "visibility": {"hidden": "bool", "t": "time"},
 }
 """Every field of every browser message and what it holds (``?``: null allowed)."""
 TAXI_ACTIONS = len(study_info("taxi").actions)
@@ -85,6 +88,7 @@ def valid(kind: str, n: int) -> dict[str, Any]:
         "veto": {"id": f"fz-{n}", "t": t, "frame": None},
         "reset": {"t": t},
         "finish": {"t": t},
+        "visibility": {"hidden": False, "t": t},
     }[kind]
     return {"type": kind, **values}
 

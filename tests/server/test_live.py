@@ -5,15 +5,26 @@ from __future__ import annotations
 import asyncio
 import json
 
+import pytest
 from sqlalchemy import select
 from websockets.asyncio.client import connect
 
 from agents.agent import FusionAgent
 from agents.evaluation import evaluate
 from envs import make_env
-from server.db.models import Checkpoint, Episode, Interaction, Participant, Step, TrainingRun
+from server.db.models import (
+    AttentionEvent,
+    Checkpoint,
+    Episode,
+    Interaction,
+    Participant,
+    Step,
+    TrainingRun,
+)
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 from server.participants.service import token_hash
+from server.studies.service import create_study
+from server.studies.spec import StudySpec
 from tests.server.conftest import add_study, fast_condition, join_training, start_server
 
 
@@ -232,6 +243,8 @@ def test_bad_messages_get_a_clear_error_and_change_nothing(live_server):
             (json.dumps({"type": "feedback", "id": "a3", "value": 1, "t": t}), "wrong_kind"),
             (json.dumps({"type": "advice", "id": "a4", "action": 7, "t": t}), "bad_action"),
             (json.dumps({"type": "reset", "t": t}), "not_allowed"),
+            # A study that does not pause for a hidden page: the page has nothing to say.
+            (json.dumps({"type": "visibility", "hidden": True, "t": t}), "not_allowed"),
             (json.dumps({"type": "shown", "seq": 10**6, "t": t}), "unknown_frame"),
         ]
         codes = []
@@ -360,3 +373,63 @@ def test_messages_go_uncompressed_unless_the_settings_say_so(live_server, tmp_pa
         assert "permessage-deflate" in asyncio.run(extensions(compressed.ws_url))
     finally:
         compressed.stop()
+
+
+def test_a_hidden_page_pauses_the_episode_beyond_the_grace_period_and_resumes_it(live_server):
+    spec = StudySpec(
+        slug="hidden",
+        name="hidden",
+        condition_order="fixed",
+        pause_when_hidden=True,
+        conditions=[fast_condition(episodes_per_run=1, runs=1, step_wait_ms=40)],
+        evaluation={"episodes": 0},
+    )
+    live_server.db.call(create_study, spec)
+    token = join_training(live_server.url, "hidden")
+    grace = live_server.app.state.settings.grace_period
+    away = grace + 0.5  # longer than a page that went away is waited for
+
+    async def scenario():
+        page = SimulatedPage(live_server.ws_url, token)
+        await page.open()
+        welcome = await page.wait_type("welcome")
+        before = await page.wait_paint(lambda p: p.step >= 5)
+        page.visibility(True)
+        await asyncio.sleep(0.3)  # what was on its way arrives
+        frames = page.frames_received
+        await asyncio.sleep(away - 0.3)
+        frames_while_hidden = page.frames_received - frames
+        page.visibility(False)
+        after = await page.wait_paint(lambda p: p.step > before.step + 3)
+        page.send({"type": "finish", "t": page.browser_time() * 1000})
+        await page.wait_type("training_end", timeout=60)
+        await page.close()
+        return welcome, before, after, frames_while_hidden
+
+    welcome, before, after, frames_while_hidden = asyncio.run(scenario())
+    assert welcome["pause_when_hidden"] is True
+    assert frames_while_hidden == 0  # the steps waited
+    runs, episodes, steps, _ = run_rows(live_server.db, token)
+    # The same episode went on: not interrupted, no disconnect, its steps without a gap.
+    (episode,) = episodes[runs[0].id]
+    assert episode.outcome == "finished" and episode.pauses == 0
+    assert after.header["episode"] == before.header["episode"] == 1
+    assert [s.index for s in steps[episode.id]] == list(range(episode.steps))
+    pid = participant_id(live_server.db, token)
+    stored = live_server.db.call(
+        lambda s: [
+            (e.kind, e.episode_id, e.t_server)
+            for e in s.scalars(
+                select(AttentionEvent)
+                .where(AttentionEvent.participant_id == pid)
+                .order_by(AttentionEvent.id)
+            )
+        ]
+    )
+    assert [(kind, ep) for kind, ep, _ in stored] == [("pause", episode.id), ("resume", episode.id)]
+    paused = stored[1][2] - stored[0][2]
+    assert paused >= away - 0.05
+    assert episode.paused_s == pytest.approx(paused, abs=1e-6)
+    # No step was sent while the episode was paused.
+    sent = [s.t_sent for s in steps[episode.id]]
+    assert not [t for t in sent if stored[0][2] + 0.1 < t < stored[1][2]]
