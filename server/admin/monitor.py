@@ -2,8 +2,9 @@
 
 The monitor reads the live sessions of this process (``LiveHub.sessions``) on the event loop,
 those of the other live processes from their last heartbeat (``server.live.presence``), and
-adds from the database what the sessions do not keep: the participant's page and study, and
-the interactions committed in the current episode.
+adds from the database what the sessions do not keep: the participant's page and study, the
+interactions committed in the current episode, and its attention figures (seconds hidden, idle
+and paused, events: ``server.participants.attention``).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
-from server.db.models import Interaction, Participant, Study
+from server.db.models import Episode, Interaction, Participant, Study
 from server.live.hub import LiveHub
 from server.live.presence import Presence, sessions_elsewhere
 from server.live.scheduler import lateness_summary
@@ -63,7 +64,8 @@ def ms(seconds: float | None) -> float | None:
 
 
 def connection_health(session: LiveSession, loop_time: float) -> dict[str, Any]:
-    """The page's connection: state, grace left, round trips and the browser clock's offset."""
+    """The page's connection: state (``hidden`` while a study that pauses for a hidden page
+    waits for it), grace left, round trips and the browser clock's offset."""
     conn = session.connection
     health: dict[str, Any] = {
         "state": "connected",
@@ -81,6 +83,8 @@ def connection_health(session: LiveSession, loop_time: float) -> dict[str, Any]:
     if not sync.synced:
         health["state"] = "syncing"
         return health
+    if session.hidden.hidden:
+        health["state"] = "hidden"
     health.update(
         rtt_min_ms=ms(sync.rtt_min),
         rtt_recent_ms=ms(sync.recent_rtt),
@@ -161,10 +165,24 @@ def interaction_counts(session: Session, episode_ids: list[int]) -> dict[int, Co
     return counts
 
 
+def episode_attention(session: Session, episode_ids: list[int]) -> dict[int, dict[str, Any]]:
+    """Each episode's attention figures so far: seconds hidden, idle and paused, events."""
+    if not episode_ids:
+        return {}
+    query = select(
+        Episode.id, Episode.hidden_s, Episode.idle_s, Episode.paused_s, Episode.attention_events
+    ).where(Episode.id.in_(episode_ids))
+    return {
+        episode_id: {"hidden_s": hidden, "idle_s": idle, "paused_s": paused, "events": events}
+        for episode_id, hidden, idle, paused, events in session.execute(query)
+    }
+
+
 def watched_participants(
     session: Session, participant_ids: list[int], episode_ids: list[int]
-) -> tuple[dict[int, dict[str, Any]], dict[int, Counter[str]]]:
-    """The participants' study, page and frame totals; the episodes' interaction counts."""
+) -> tuple[dict[int, dict[str, Any]], dict[int, Counter[str]], dict[int, dict[str, Any]]]:
+    """The participants' study, page and frame totals; the episodes' interaction counts and
+    attention figures."""
     people: dict[int, dict[str, Any]] = {}
     if participant_ids:
         rows = session.execute(
@@ -188,7 +206,7 @@ def watched_participants(
                     "dropped": participant.frames_dropped,
                 },
             }
-    return people, interaction_counts(session, episode_ids)
+    return people, interaction_counts(session, episode_ids), episode_attention(session, episode_ids)
 
 
 def local_figures(hub: LiveHub) -> dict[int, dict[str, Any]]:
@@ -204,7 +222,12 @@ def monitored(
     me: str | None,
     fresh_since: float,
     now: float,
-) -> tuple[list[dict[str, Any]], dict[int, dict[str, Any]], dict[int, Counter[str]]]:
+) -> tuple[
+    list[dict[str, Any]],
+    dict[int, dict[str, Any]],
+    dict[int, Counter[str]],
+    dict[int, dict[str, Any]],
+]:
     """The other live processes' sessions as monitor rows (none a local row has; none at all
     without ``me``, a process that publishes no heartbeat), then what the database adds to
     every row (``watched_participants``)."""
@@ -221,12 +244,12 @@ def monitored(
         row["age_s"] = max(0.0, now - other.updated)
         remote.append(row)
     rows = local + remote
-    people, counts = watched_participants(
+    people, counts, attention = watched_participants(
         session,
         [r["participant_id"] for r in rows],
         [r["episode_id"] for r in rows if r["episode_id"] is not None],
     )
-    return remote, people, counts
+    return remote, people, counts, attention
 
 
 async def live_rows(
@@ -246,7 +269,7 @@ async def live_rows(
         row["age_s"] = 0.0
     now = hub.clock.now()
     fresh_since = now - (presence.stale_after if presence else 0.0)
-    remote, people, counts = await db.run(
+    remote, people, counts, attention = await db.run(
         monitored, rows, None if me is None else me.id, fresh_since, now
     )
     rows += remote
@@ -259,6 +282,8 @@ async def live_rows(
         c = counts.get(row["episode_id"], Counter())
         row["interactions"] = {k: c[k] for k in ("feedback", "good", "bad", "advice", "veto")}
         row["refused"] = c["refused"]
+        nothing = {"hidden_s": 0.0, "idle_s": 0.0, "paused_s": 0.0, "events": 0}
+        row["attention"] = attention.get(row["episode_id"], nothing)
         pid = row["participant_id"]
         row["links"] = {
             "live": f"/admin/live/{pid}",

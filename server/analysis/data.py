@@ -148,14 +148,16 @@ def pilot_count(session: Session, study: Study) -> int:
 def attention_by_participant(
     session: Session, study: Study, pilots: bool = False
 ) -> list[dict[str, Any]]:
-    """Per participant with episodes: seconds hidden and idle and attention events over all
-    their episodes (familiarizations too: the page was watched then as well)."""
+    """Per participant with episodes: seconds hidden, idle and paused (``pause_when_hidden``)
+    and attention events over all their episodes (familiarizations too: the page was watched
+    then as well)."""
     query = (
         select(
             Participant.code,
             func.count(Episode.id),
             func.coalesce(func.sum(Episode.hidden_s), 0.0),
             func.coalesce(func.sum(Episode.idle_s), 0.0),
+            func.coalesce(func.sum(Episode.paused_s), 0.0),
             func.coalesce(func.sum(Episode.attention_events), 0),
         )
         .join(TrainingRun, TrainingRun.participant_id == Participant.id)
@@ -170,9 +172,10 @@ def attention_by_participant(
             "episodes": int(n),
             "hidden_s": float(hidden),
             "idle_s": float(idle),
+            "paused_s": float(paused),
             "events": int(events),
         }
-        for code, n, hidden, idle, events in session.execute(query)
+        for code, n, hidden, idle, paused, events in session.execute(query)
     ]
 
 

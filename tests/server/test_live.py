@@ -12,6 +12,7 @@ from websockets.asyncio.client import connect
 from agents.agent import FusionAgent
 from agents.evaluation import evaluate
 from envs import make_env
+from server.admin.monitor import connection_health, episode_attention
 from server.db.models import (
     AttentionEvent,
     Checkpoint,
@@ -399,15 +400,19 @@ def test_a_hidden_page_pauses_the_episode_beyond_the_grace_period_and_resumes_it
         frames = page.frames_received
         await asyncio.sleep(away - 0.3)
         frames_while_hidden = page.frames_received - frames
+        # The monitor shows the page hidden, its episode waiting.
+        session = live_server.app.state.hub.sessions[participant_id(live_server.db, token)]
+        health = connection_health(session, asyncio.get_running_loop().time())
         page.visibility(False)
         after = await page.wait_paint(lambda p: p.step > before.step + 3)
         page.send({"type": "finish", "t": page.browser_time() * 1000})
         await page.wait_type("training_end", timeout=60)
         await page.close()
-        return welcome, before, after, frames_while_hidden
+        return welcome, before, after, frames_while_hidden, health
 
-    welcome, before, after, frames_while_hidden = asyncio.run(scenario())
+    welcome, before, after, frames_while_hidden, health = asyncio.run(scenario())
     assert welcome["pause_when_hidden"] is True
+    assert health["state"] == "hidden" and health["grace_left"] is None
     assert frames_while_hidden == 0  # the steps waited
     runs, episodes, steps, _ = run_rows(live_server.db, token)
     # The same episode went on: not interrupted, no disconnect, its steps without a gap.
@@ -430,6 +435,8 @@ def test_a_hidden_page_pauses_the_episode_beyond_the_grace_period_and_resumes_it
     paused = stored[1][2] - stored[0][2]
     assert paused >= away - 0.05
     assert episode.paused_s == pytest.approx(paused, abs=1e-6)
+    figures = live_server.db.call(episode_attention, [episode.id])[episode.id]
+    assert figures["paused_s"] == episode.paused_s and figures["events"] == 2
     # No step was sent while the episode was paused.
     sent = [s.t_sent for s in steps[episode.id]]
     assert not [t for t in sent if stored[0][2] + 0.1 < t < stored[1][2]]

@@ -188,6 +188,7 @@ function welcome(message) {
     banner(null);
   }
   buildControls(message);
+  if (message.pause_when_hidden && document.hidden) sendVisibility(now()); // connected hidden
 }
 
 function runStart(message) {
@@ -656,3 +657,12 @@ connect();
 import { watchAttention } from "./attention.js";
 
 watchAttention(root, M);
+
+// Where the study pauses the episode while the page is hidden, the page says when it is hidden
+// and shown again; the steps wait meanwhile (docs/protocol.md, "visibility").
+function sendVisibility(t) {
+  send({ type: "visibility", hidden: document.hidden, t });
+}
+document.addEventListener("visibilitychange", (e) => {
+  if (state.welcome?.pause_when_hidden) sendVisibility(eventTime(e));
+});

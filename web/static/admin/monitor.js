@@ -31,7 +31,16 @@ function connection(c) {
     const left = c.grace_left === null ? "" : `${Math.ceil(c.grace_left)} s of grace left`;
     return cell("reconnecting", left, "conn-reconnecting");
   }
+  if (c.state === "hidden") return cell("hidden", "the episode waits", "conn-hidden");
   return cell(c.state, null, `conn-${c.state}`);
+}
+
+/** The current episode's attention: seconds hidden and idle (and paused), events. */
+function attention(a) {
+  const paused = a.paused_s > 0 ? ` · paused ${fixed(a.paused_s)} s` : "";
+  const td = cell(`${fixed(a.hidden_s)} / ${fixed(a.idle_s)}`, `${a.events} events${paused}`, "num");
+  td.dataset.testid = "attention";
+  return td;
 }
 
 function row(p) {
@@ -68,6 +77,7 @@ function row(p) {
     cell(p.step === null ? "–" : String(p.step), null, "num"),
     cell(fixed(p.step_rate), null, "num"),
     cell(`${i.good} / ${i.bad} · ${i.advice} · ${i.veto}`, `${p.refused} refused`),
+    attention(p.attention),
     connection(c),
     cell(`${fixed(c.rtt_min_ms)} / ${fixed(c.rtt_recent_ms)}`, null, "num"),
     cell(fixed(c.offset_ms), c.drift_ppm === null ? null : `${fixed(c.drift_ppm)} ppm`, "num"),
@@ -86,7 +96,7 @@ function render(participants) {
   if (participants.length === 0) {
     const tr = document.createElement("tr");
     const td = cell("No participant is training right now.");
-    td.colSpan = 14;
+    td.colSpan = 15;
     tr.append(td);
     body.replaceChildren(tr);
   } else {
