@@ -1,10 +1,14 @@
-"""The training page's attention events in real Chromium: hiding the page stores a hidden and a
-visible event, with browser and server times, credited to the running episode, whose hidden
-seconds are the span between them; the results show them per participant."""
+"""The training page's attention signals in real Chromium, in one page session of a study that
+asks for fullscreen and pauses while the page is hidden: the fullscreen notice over the training
+and going fullscreen and leaving it; losing and regaining focus to another tab; an idle span
+without input; and hiding the page, which pauses the episode until it is shown again. Each is
+stored with browser and server times and credited to its episode, whose hidden, idle and paused
+seconds are the spans between them; the results show them per participant."""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -12,9 +16,15 @@ from sqlalchemy import select
 
 from server.analysis.data import attention_by_participant, study_by_slug
 from server.db.models import AttentionEvent, Episode, Participant
-from tests.server.conftest import add_study, fast_condition, join_training
+from server.i18n import t
+from server.studies.service import create_study
+from server.studies.spec import StudySpec
+from tests.server.conftest import LiveServer, fast_condition, join_training, start_server
+from tests.web.browsing import Flow
 
 SLUG = "attention-web"
+IDLE_S = 1.0
+"""The server's idle limit in this module: a span without input longer than this is idle."""
 HIDDEN_S = 1.5
 TIMEOUT = 30.0
 
@@ -24,6 +34,30 @@ SET_HIDDEN = """(hidden) => {
     { value: hidden ? "hidden" : "visible", configurable: true });
   document.dispatchEvent(new Event("visibilitychange"));
 }"""
+"""Headless Chromium keeps a page visible whatever tab is in front: the test tells the page."""
+ON_TOP = """([testid, x, y]) => {
+  const found = document.elementFromPoint(x, y);
+  return found !== null && found.closest(`[data-testid="${testid}"]`) !== null;
+}"""
+CONNECT_HIDDEN = """
+Object.defineProperty(document, "hidden", { value: true, configurable: true });
+window.paints = 0;
+window.addEventListener("coachable-paint", () => { window.paints += 1; });
+"""
+COUNT_PAINTS = """() => {
+  window.paints = 0;
+  window.addEventListener("coachable-paint", () => { window.paints += 1; });
+}"""
+
+
+@pytest.fixture(scope="module")
+def web_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """This module's server: an idle limit of a second, and a long grace period (a reload the
+    tests make is a pause of the episode)."""
+    path = tmp_path_factory.mktemp("attention") / "coachable.db"
+    running = start_server(path, grace_period=30.0, attention_idle_s=IDLE_S)
+    yield running
+    running.stop()
 
 
 def poll(what: str, check: Any) -> Any:
@@ -44,6 +78,18 @@ def events(db: Any) -> list[AttentionEvent]:
     return db.call(load)
 
 
+def stored(db: Any, *kinds: str) -> list[AttentionEvent]:
+    """The stored events of ``kinds`` once there is one of each, in order of arrival."""
+    return poll(
+        f"{' and '.join(kinds)} events",
+        lambda: (
+            (found := [e for e in events(db) if e.kind in kinds])
+            and {e.kind for e in found} >= set(kinds)
+            and found
+        ),
+    )
+
+
 def running_episode(db: Any) -> Episode | None:
     def load(session: Any) -> Episode | None:
         found = session.scalar(select(Episode).where(Episode.t_started.is_not(None)))
@@ -54,51 +100,137 @@ def running_episode(db: Any) -> Episode | None:
     return db.call(load)
 
 
-def test_hiding_the_page_stores_the_events_and_the_episodes_hidden_seconds(
+def episode(db: Any, episode_id: int) -> Episode:
+    def load(session: Any) -> Episode:
+        found = session.get(Episode, episode_id)
+        session.expunge(found)
+        return found
+
+    return db.call(load)
+
+
+def test_every_attention_signal_of_the_page_is_stored_and_hiding_it_pauses_the_episode(
     web_server: Any,
     browser: Any,
 ) -> None:
     db = web_server.db
-    # One long episode (200 steps of 60 ms): the hidden span lies within it.
-    condition = fast_condition(step_wait_ms=60, episodes_per_run=1, countdown_s=0.1)
-    add_study(db, SLUG, condition)
+    # One long episode (200 steps of 250 ms, longer while paused): every span lies within it.
+    spec = StudySpec(
+        slug=SLUG,
+        name="Attention",
+        condition_order="fixed",
+        fullscreen=True,
+        pause_when_hidden=True,
+        conditions=[fast_condition(step_wait_ms=250, episodes_per_run=1, countdown_s=0.1)],
+        evaluation={"episodes": 0},
+    )
+    db.call(create_study, spec)
     token = join_training(web_server.url, SLUG)
-    context = browser.new_context()
+    context = browser.new_context(viewport={"width": 1280, "height": 720})
     context.add_cookies(
         [{"name": f"coachable-{SLUG}", "value": token, "domain": "127.0.0.1", "path": f"/s/{SLUG}"}]
     )
     page = context.new_page()
+    page.set_default_timeout(TIMEOUT * 1000)
+    flow = Flow(page, "en", prefix="attention")
     page.goto(f"{web_server.url}/s/{SLUG}")
-    poll("running episode", lambda: running_episode(db))
-    time.sleep(0.5)
+    # Playwright makes every page believe it has the focus; the real focus, here, moves (set
+    # on the page's own renderer, after the navigation).
+    context.new_cdp_session(page).send("Emulation.setFocusEmulationEnabled", {"enabled": False})
 
+    # The study asks for fullscreen: a notice over the training says so, with its two buttons.
+    ask = page.get_by_test_id("fullscreen-ask")
+    ask.wait_for()
+    assert t("en", "training.attention.fullscreen") in ask.inner_text()
+    go = ask.get_by_role("button", name=t("en", "training.attention.fullscreen_button"))
+    skip = ask.get_by_role("button", name=t("en", "training.attention.fullscreen_skip"))
+    assert go.is_visible() and skip.is_visible()
+    flow.shot("fullscreen-ask")
+    # A dialog over the training in the middle of the window: what is under it keeps its place.
+    box = ask.bounding_box()
+    middle = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    assert abs(middle[0] - 640) < 2 and abs(middle[1] - 360) < 2, box
+    assert page.evaluate(ON_TOP, ["fullscreen-ask", *middle])
+    canvas_under = page.locator("#canvas").bounding_box()
+    go.click()
+    ask.wait_for(state="detached")
+    assert page.locator("#canvas").bounding_box() == canvas_under
+    assert page.evaluate("() => document.fullscreenElement === document.documentElement")
+    page.evaluate("() => document.exitFullscreen()")  # as the Escape key does
+    enter, leave = stored(db, "fullscreen_enter", "fullscreen_exit")[:2]
+    assert (enter.kind, leave.kind) == ("fullscreen_enter", "fullscreen_exit")
+    assert enter.t_browser < leave.t_browser and enter.t_received <= leave.t_received
+
+    running = poll("running episode", lambda: running_episode(db))
+    page.evaluate(COUNT_PAINTS)
+    poll("paints", lambda: page.evaluate("() => window.paints") > 3)
+
+    # Another tab takes the focus, then the training's tab has it again.
+    other = context.new_page()
+    other.bring_to_front()
+    blur = stored(db, "blur")[0]
+    page.bring_to_front()
+    focus = stored(db, "focus")[-1]
+    other.close()
+    assert blur.t_browser < focus.t_browser
+    assert blur.episode_id == focus.episode_id == running.id
+
+    # No input for longer than the idle limit: an idle span, from the last input to the next.
+    idle_start = stored(db, "idle_start")[-1]
+    page.mouse.move(200, 200)
+    page.mouse.move(220, 210)
+    idle_end = stored(db, "idle_end")[-1]
+    assert idle_end.t_browser - idle_start.t_browser >= IDLE_S
+    assert idle_start.episode_id == idle_end.episode_id == running.id
+
+    # Hidden, the page says so and the episode waits: no frame comes until it is shown again.
     page.evaluate(SET_HIDDEN, True)
+    time.sleep(0.3)  # what was on its way arrives
+    painted = page.evaluate("() => window.paints")
     time.sleep(HIDDEN_S)
+    assert page.evaluate("() => window.paints") == painted, "frames came while hidden"
     page.evaluate(SET_HIDDEN, False)
-    stored = poll("hidden and visible events", lambda: len(events(db)) >= 2 and events(db))
-    hidden = next(e for e in stored if e.kind == "hidden")
-    visible = next(e for e in stored if e.kind == "visible")
-    assert hidden.t_browser < visible.t_browser
-    assert visible.t_browser - hidden.t_browser >= HIDDEN_S - 0.01  # the page's own times
+    poll("frames after the pause", lambda: page.evaluate("() => window.paints") > painted + 3)
+    hidden, visible, pause, resume = (
+        next(e for e in stored(db, "hidden", "visible", "pause", "resume") if e.kind == kind)
+        for kind in ("hidden", "visible", "pause", "resume")
+    )
+    assert visible.t_browser - hidden.t_browser >= HIDDEN_S + 0.3 - 0.01  # the page's own times
     assert hidden.t_received <= visible.t_received
-    assert hidden.episode_id == visible.episode_id is not None
+    # The pause: when the server heard the page was hidden, until it heard it was shown.
+    assert pause.t_server == pause.t_received and pause.clock_offset is None
+    assert resume.t_server - pause.t_server >= HIDDEN_S + 0.3 - 0.05
+    assert {e.episode_id for e in (hidden, visible, pause, resume)} == {running.id}
 
-    def episode(session: Any) -> Episode:
-        found = session.get(Episode, hidden.episode_id)
-        session.expunge(found)
-        return found
-
-    row = db.call(episode)
+    row = episode(db, running.id)
     assert row.hidden_s == pytest.approx(visible.t_server - hidden.t_server, abs=1e-6)
-    assert row.hidden_s >= HIDDEN_S - 0.2
-    assert row.attention_events == len([e for e in stored if e.episode_id == row.id])
+    assert row.paused_s == pytest.approx(resume.t_server - pause.t_server, abs=1e-6)
+    assert row.idle_s >= idle_end.t_server - idle_start.t_server - 1e-6
+    assert row.pauses == 0  # no disconnect: the page kept its socket
+    everything = events(db)
+    assert row.attention_events == len([e for e in everything if e.episode_id == row.id])
 
     def figures(session: Any) -> list[dict[str, Any]]:
         return attention_by_participant(session, study_by_slug(session, SLUG))
 
     (shown,) = db.call(figures)
     code = db.call(lambda s: s.scalar(select(Participant.code).where(Participant.pilot.is_(False))))
-    assert shown["participant"] == code and shown["hidden_s"] == pytest.approx(
-        row.hidden_s, abs=1e-6
-    )
+    assert shown["participant"] == code
+    assert shown["hidden_s"] == pytest.approx(row.hidden_s, abs=1e-6)
+    assert shown["paused_s"] == pytest.approx(row.paused_s, abs=1e-6)
+    assert shown["events"] == sum(e.episode_id is not None for e in everything)
+
+    # A page that comes back hidden (a reload in a background tab) says so at once: the episode
+    # waits for it to be shown.
+    page.add_init_script(CONNECT_HIDDEN)
+    page.reload()
+    page.get_by_test_id("hud-run").filter(has_text="Run 1").wait_for()
+    time.sleep(HIDDEN_S)
+    assert page.evaluate("() => window.paints") == 0, "frames came to a hidden page"
+    page.evaluate(SET_HIDDEN, False)
+    poll("frames once shown", lambda: page.evaluate("() => window.paints") > 3)
+    pauses = [e for e in stored(db, "pause", "resume") if e.kind in ("pause", "resume")]
+    assert [e.kind for e in pauses][-2:] == ["pause", "resume"]
+    assert pauses[-1].t_server - pauses[-2].t_server >= HIDDEN_S - 0.05
+    assert episode(db, running.id).outcome is None  # the same episode, still running
     context.close()

@@ -83,12 +83,15 @@ export function watchAttention(root, messages) {
     .catch(() => {});
 }
 
-/** A notice over the training asking to go fullscreen (a browser needs the click for it). */
+/** A dialog over the training asking to go fullscreen (a browser needs the click for it). */
 function askFullscreen(root, messages) {
   const ask = document.createElement("div");
   ask.className = "notice fullscreen-ask";
   ask.dataset.testid = "fullscreen-ask";
+  ask.setAttribute("role", "dialog");
+  ask.setAttribute("aria-labelledby", "fullscreen-ask-text");
   const text = document.createElement("p");
+  text.id = "fullscreen-ask-text";
   text.textContent = messages["training.attention.fullscreen"] ?? "";
   const go = document.createElement("button");
   go.type = "button";
@@ -105,4 +108,5 @@ function askFullscreen(root, messages) {
   skip.addEventListener("click", () => ask.remove());
   ask.append(text, go, skip);
   root.prepend(ask);
+  go.focus({ preventScroll: true });
 }
