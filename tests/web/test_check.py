@@ -1,7 +1,9 @@
 """The pre-session check in real Chromium, in English and in German: after the consent the check
 page measures the connection and the display, paints its test frames, says the participant may
 go on, and the demographics and instructions lead to the training page; the figures the check
-measured are stored with the participant. Screenshots under ``artifacts/screenshots/check-*``.
+measured are stored with the participant. A check that fails screens the participant out with
+the figure and the limit in their language and the study's screen-out code. Screenshots under
+``artifacts/screenshots/check-*``.
 """
 
 from __future__ import annotations
@@ -108,3 +110,64 @@ def test_the_check_page_leads_to_the_training_with_the_figures_stored(
     # The page's own pings: answered by the server, reported with the page's figures.
     assert figures.page_rtt_p50_ms is not None and figures.page_rtt_p50_ms < 1000
     assert figures.page_clock_offset_ms is not None and abs(figures.page_clock_offset_ms) < 100
+
+
+STRICT = "web-check-strict"
+
+
+def test_a_check_that_fails_screens_the_participant_out_with_the_figures_in_german(
+    web_server: Any, browser: Any
+) -> None:
+    # No display refreshes 1000 times a second: the check fails on the refresh rate alone.
+    spec = StudySpec(
+        slug=STRICT,
+        name="Strict check",
+        condition_order="fixed",
+        conditions=[fast_condition(step_wait_ms=STEP_WAIT_MS)],
+        check={
+            "enabled": True,
+            "seconds": 1.0,
+            "max_rtt_ms": 1000.0,
+            "max_jitter_ms": 500.0,
+            "min_refresh_hz": 1000.0,
+            "max_late_frames_percent": 100.0,
+        },
+        screen_out_code="NOFIT7",
+        evaluation={"episodes": 0},
+    )
+    web_server.db.call(create_study, spec)
+    lang = "de"
+    page = new_tab(browser, lang)
+    flow = Flow(page, lang, prefix="check-failed")
+    page.goto(f"{web_server.url}/s/{STRICT}?pid=STRICT-{lang}")
+    page.get_by_test_id(f"language-{lang}").click()
+    flow.heading(t(lang, "consent.title"))
+    page.locator("input[name=consent]").check()
+    flow.submit()
+    flow.heading(t(lang, "code.title"))
+    flow.submit()
+    flow.heading(t(lang, "check.title"))
+    # The check measures, then the page becomes the screen-out, which says why.
+    page.get_by_test_id("check-failed").wait_for(timeout=TIMEOUT)
+    flow.shot("screened-out")
+
+    def load(session: Any) -> Participant:
+        found = session.scalar(
+            select(Participant).where(Participant.external_id == f"STRICT-{lang}")
+        )
+        session.expunge(found)
+        return found
+
+    participant = web_server.db.call(load)
+    assert participant.screened_out == "connection"
+    record = CheckRecord.from_json(participant.pre_check)
+    assert record.state == "failed" and record.failed == ("refresh",)
+    refresh = record.figures.refresh_hz
+    assert refresh is not None and 1 <= refresh < 1000
+    shown = page.get_by_test_id("check-failed").inner_text()
+    assert t(lang, "check.failed") in shown
+    # The figure the page measured and the study's limit, in the participant's language.
+    assert t(lang, "check.failed_refresh", value=f"{refresh:.0f}", limit="1000") in shown
+    main = page.inner_text("main")
+    assert t(lang, "screen_out.code") in main and "NOFIT7" in main
+    page.context.close()
