@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import io
+import re
 import threading
 from collections.abc import Iterator
 from typing import Any
@@ -503,6 +504,9 @@ def test_replay_player_and_monitor_in_chromium(recorded, browser):
         row.wait_for()
         code = server.db.call(lambda s: s.get(Participant, pid).code)
         assert code in row.text_content() and "Watched" in row.text_content()
+        # With the current episode's attention: seconds hidden / idle, and its events.
+        attention = row.get_by_test_id("attention").inner_text()
+        assert re.match(r"\d+\.\d / \d+\.\d\s+\d+ events", attention), attention
     finally:
         context.close()
         stop.set()
