@@ -1,9 +1,9 @@
 """Any gymnasium env in a condition: the env column takes a gymnasium id ("module:EnvId", up to
 200 characters), and the condition keeps the file's env_kwargs and env_study tables.
 
-Revision ID: 0016
-Revises: 0015
-Create Date: 2026-12-18 13:00:00.000000
+Revision ID: 0017
+Revises: 0016
+Create Date: 2026-12-17 13:00:00.000000
 """
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ from __future__ import annotations
 import sqlalchemy as sa
 from alembic import op
 
-revision = "0016"
-down_revision = "0015"
+revision = "0017"
+down_revision = "0016"
 branch_labels = None
 depends_on = None
 
