@@ -137,6 +137,7 @@ def _build(manifest: dict[str, Any]) -> FusionAgent:
     try:
         if not isinstance(config, dict) or config.get("algorithm") != manifest["algorithm"]:
             raise ValueError(f"its config is not one of algorithm {manifest['algorithm']!r}")
+        config = _with_traces_of_its_time(config)
         space = space_from_data(manifest["observation_space"])
         return build_agent(
             config,
@@ -147,6 +148,15 @@ def _build(manifest: dict[str, Any]) -> FusionAgent:
         )
     except (AttributeError, KeyError, TypeError, ValueError) as error:
         raise ValueError(f"manifest.json: {_why(error)}") from None
+
+
+def _with_traces_of_its_time(config: dict[str, Any]) -> dict[str, Any]:
+    """A SARSA model saved before configurations named their traces goes on with replacing
+    traces, the default it was trained with (accumulating ones are the default since)."""
+    q = config.get("q")
+    if isinstance(q, dict) and q.get("kind") == "sarsa" and "traces" not in q:
+        return {**config, "q": {**q, "traces": "replacing"}}
+    return config
 
 
 def space_to_data(space: spaces.Space) -> dict[str, Any]:

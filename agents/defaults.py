@@ -1,7 +1,9 @@
 """Per-environment defaults: features, learners and their settings, in one readable place.
 
 The numbers are the thesis's: Table 5.1 and 5.2.1 for the gridworld, 5.2.2 for the taxi,
-Table 5.2 and 5.2.3 for Mountain Car, 5.3.3 for Lunar Lander. ``env_defaults`` fills every channel
+Table 5.2 and 5.2.3 for Mountain Car, 5.3.3 for Lunar Lander; SARSA(lambda) accumulates its
+eligibility traces as 3.2.1 writes. The weight C of the Simultaneous algorithms' traces comes
+with the fusion (``agents.fusion.FUSION_C``), not from here. ``env_defaults`` fills every channel
 an algorithm might have; ``algorithm_defaults`` holds what the thesis set per algorithm.
 """
 
@@ -39,6 +41,7 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
                 "alpha": 0.1,
                 "gamma": 0.9,
                 "lam": 0.9,
+                "traces": "accumulating",
             },
             "f": {"kind": "tamer", "features": GRID_RBF, "alpha": 0.1},
             "a": {"kind": "advice", "features": GRID_RBF, "alpha": 0.01},
@@ -55,6 +58,7 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
                 "alpha": 0.1,
                 "gamma": 0.9,
                 "lam": 0.9,
+                "traces": "accumulating",
             },
             "f": {"kind": "tamer", "features": TAXI_RBF, "alpha": 0.01},
             "a": {"kind": "advice", "features": TAXI_RBF, "alpha": 0.01},
@@ -65,7 +69,14 @@ ENV_DEFAULTS: dict[str, dict[str, Any]] = {
     },
     "mountain_car": {
         "channels": {
-            "q": {"kind": "sarsa", "features": MC_TILES, "alpha": 0.01, "gamma": 1.0, "lam": 0.9},
+            "q": {
+                "kind": "sarsa",
+                "features": MC_TILES,
+                "alpha": 0.01,
+                "gamma": 1.0,
+                "lam": 0.9,
+                "traces": "accumulating",
+            },
             "f": {"kind": "tamer", "features": MC_RBF, "alpha": 0.1},
             "a": {"kind": "advice", "features": MC_RBF, "alpha": 0.1},
             "a_s": {"kind": "srl_table", "features": MC_RBF},

@@ -65,3 +65,9 @@ def control_sharing(
 
 
 FUSIONS = {"ab": action_biasing, "cs": control_sharing}
+
+FUSION_C = {"ab": 50.0, "cs": 2.0}
+"""The weight C of each human model's trace that goes with each fusion when a configuration
+sets none: 50 with Action Biasing (5.2.3, 5.3.3), 2 with Control Sharing (5.3.3). Under Control
+Sharing the human model is followed with probability min(w, ...), so with C = 50 any non-zero
+trace gives probability 1 and Control Sharing would act as Action Biasing does."""

@@ -20,7 +20,7 @@ from agents.agent import CHANNELS, Channel, FusionAgent
 from agents.credit import CreditWindow
 from agents.defaults import algorithm_defaults, env_defaults
 from agents.features import features_from_config
-from agents.fusion import FUSIONS
+from agents.fusion import FUSION_C, FUSIONS
 from agents.policy import EpsilonGreedy
 from agents.weights import weight_rule_from_config
 
@@ -56,8 +56,9 @@ def learner_classes(channel: str) -> dict[str, type]:
     return {kind: learner_class(channel, kind) for kind in LEARNERS[channel]}
 
 
-TRACES = {"kind": "traces", "lambda_sim": 0.9, "a": 0.7, "c": {"f": 50.0, "a": 50.0}}
-"""The thesis's trace settings for the Simultaneous algorithms (5.2.3)."""
+TRACES = {"kind": "traces", "lambda_sim": 0.9, "a": 0.7}
+"""The thesis's trace settings for the Simultaneous algorithms (5.2.3); C, the weight of each
+traced channel, comes with the fusion (``agents.fusion.FUSION_C``) unless a setting gives it."""
 
 
 @dataclass(frozen=True)
@@ -259,6 +260,7 @@ def resolve_config(
             cfg[ch] = {"kind": fixed, "features": cfg[ch]["features"]}
     cfg = deep_merge(cfg, algorithm_defaults(env, algorithm))
     cfg = deep_merge(cfg, overrides)
+    _fill_fusion_c(cfg)
     for ch in set(CHANNELS) - set(algo.channels):
         if ch in cfg:
             raise ValueError(f"{algorithm} has no {ch!r} model; its models: {algo.channels}")
@@ -267,6 +269,17 @@ def resolve_config(
             f"{algorithm} does not use fusion {cfg['fusion']!r}; it allows {algo.fusions}"
         )
     return cfg
+
+
+def _fill_fusion_c(cfg: dict[str, Any]) -> None:
+    """Give every traced channel without a C the one of the configuration's fusion."""
+    weights = cfg["weights"]
+    if weights.get("kind") != "traces" or cfg["fusion"] not in FUSION_C:
+        return
+    c = weights.setdefault("c", {})
+    if isinstance(c, dict):
+        for channel in weights.get("channels", ()):
+            c.setdefault(channel, FUSION_C[cfg["fusion"]])
 
 
 def _build_learner(channel: str, cfg: dict[str, Any], features: Any, n_actions: int, seed: int):

@@ -55,6 +55,10 @@ class TeacherSpec:
     human: dict[str, Any] | None = None
     """Settings of the human-like teacher model (envs.teachers.human_like.HumanModel: delay,
     error, fatigue, drift, ...); None: the thesis's oracle teacher, immediate and never wrong."""
+    draw: str | None = None
+    """How a teacher of feedback and advice decides at a step (envs.teachers.base.Draw): "step",
+    one draw with the probability and then one kind at random, or "kind", a draw per kind (about
+    twice the interactions); None: the teacher's default ("step" for the oracle teacher)."""
 
 
 @dataclass(frozen=True)
@@ -256,7 +260,12 @@ def _teacher(source: str, where: str, table: Any) -> TeacherSpec:
         except (TypeError, ValueError) as err:
             raise _fail(source, f"{where}human", str(err)) from None
         human = dict(human)
-    return TeacherSpec(oracle, probability, kinds, human)
+    draw = table.get("draw")
+    if draw is not None:
+        from envs.teachers.base import DRAWS
+
+        _choice(source, f"{where}draw", draw, DRAWS)
+    return TeacherSpec(oracle, probability, kinds, human, draw)
 
 
 def _algorithm(source: str, index: int, table: Any) -> AlgorithmSpec:
@@ -423,6 +432,8 @@ def _check_teacher(
     from envs.teachers.oracle_teacher import make_teacher
 
     try:
-        make_teacher(make_oracle(oracle), kinds, teacher.probability, human=teacher.human)
+        make_teacher(
+            make_oracle(oracle), kinds, teacher.probability, human=teacher.human, draw=teacher.draw
+        )
     except (TypeError, ValueError) as err:
         raise _fail(source, where, str(err)) from None

@@ -161,7 +161,7 @@ def build_teacher(experiment: Experiment, spec: AlgorithmSpec, kinds: tuple[str,
     if not kinds:
         return None
     oracle = make_oracle(teacher.oracle or experiment.env)
-    return make_teacher(oracle, kinds, teacher.probability, human=teacher.human)
+    return make_teacher(oracle, kinds, teacher.probability, human=teacher.human, draw=teacher.draw)
 
 
 def _limit_threads() -> None:

@@ -21,10 +21,11 @@ class SarsaLambda:
       when the episode stops without a terminal state and no a' was chosen (truncation),
       the bootstrap is ``max_a Q(s', a)``;
     - traces: ``e = gamma * lam * e``, then the gradient ``phi`` enters the taken action's row:
-      ``"accumulating"`` adds it; ``"replacing"`` sets each entry to whichever of its decayed
-      trace and ``phi`` is larger in magnitude, which for binary features (one-hot, tile coding)
-      is S&B's replacing trace (1 where a feature is active) and for non-negative features
-      such as RBFs keeps the trace at most 1. The other actions' traces are decayed, not cleared;
+      ``"accumulating"`` (the default) adds it, as 3.2.1 writes; ``"replacing"`` sets each
+      entry to whichever of its decayed trace and ``phi`` is larger in magnitude, which for
+      binary features (one-hot, tile coding) is S&B's replacing trace (1 where a feature is
+      active) and for non-negative features such as RBFs keeps the trace at most 1. The other
+      actions' traces are decayed, not cleared;
     - weights: ``theta += alpha * eps * e``.
 
     ``alpha`` is the step size of each weight, as written in 3.2.1. With tile coding, Q(s, a) sums
@@ -37,7 +38,9 @@ class SarsaLambda:
     one-hot, ``n_tilings`` for tile coding). Without ``feature_sum`` the sum of the first feature
     vector seen is used.
 
-    Defaults are the thesis's Mountain Car setting (5.2.3): alpha 0.01, gamma 1, lambda 0.9.
+    Defaults are the thesis's Mountain Car setting (5.2.3): alpha 0.01, gamma 1, lambda 0.9, and
+    its accumulating traces (3.2.1: ``xi = gamma lambda xi + grad Q``). Replacing traces are
+    Sutton & Barto's choice for Mountain Car with tile coding (docs/results.md compares both).
     """
 
     def __init__(
@@ -48,7 +51,7 @@ class SarsaLambda:
         gamma: float = 1.0,
         lam: float = 0.9,
         init: float = 0.0,
-        traces: Traces = "replacing",
+        traces: Traces = "accumulating",
         feature_sum: float | None = None,
     ) -> None:
         if traces not in ("replacing", "accumulating"):

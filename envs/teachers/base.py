@@ -12,6 +12,13 @@ from typing import Any, Literal, Protocol
 InteractionKind = Literal["feedback", "advice", "veto"]
 KINDS: tuple[InteractionKind, ...] = ("feedback", "advice", "veto")
 
+Draw = Literal["step", "kind"]
+"""How a simulated teacher of several kinds decides to speak at a step: ``"step"``, one draw
+with probability p, then one of its kinds at random (so a step gets at most one interaction and
+p is the rate of interaction whatever the kinds); ``"kind"``, one draw per kind (each kind at
+rate p, both together in p² of the steps). With one kind both are the same."""
+DRAWS: tuple[Draw, ...] = ("step", "kind")
+
 
 @dataclass(frozen=True)
 class Interaction:

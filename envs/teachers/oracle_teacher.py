@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
-from envs.teachers.base import Interaction, InteractionKind, Oracle, StepView
+from envs.teachers.base import DRAWS, Draw, Interaction, InteractionKind, Oracle, StepView
 
 if TYPE_CHECKING:
     from envs.teachers.human_like import HumanLikeTeacher, HumanModel
@@ -61,6 +61,29 @@ def teacher_generators(seed: int | None, streams: int) -> list[np.random.Generat
     ]
 
 
+def check_draw(draw: str) -> Draw:
+    """``draw`` if it is one of :data:`envs.teachers.base.DRAWS`; else ValueError naming them."""
+    if draw not in DRAWS:
+        raise ValueError(f"draw must be one of {', '.join(DRAWS)}, got {draw!r}")
+    return cast(Draw, draw)
+
+
+def drawn_kinds(
+    rng: np.random.Generator, kinds: tuple[InteractionKind, ...], probability: float, draw: Draw
+) -> list[bool]:
+    """Which of ``kinds`` the teacher gives at this step, by the draw rule ``draw``.
+
+    With one kind both rules draw one number, the same one: a single-kind teacher's events do
+    not depend on the rule.
+    """
+    if draw == "kind" or len(kinds) <= 1:
+        return [bool(x) for x in rng.random(len(kinds)) < probability]
+    if rng.random() >= probability:
+        return [False] * len(kinds)
+    chosen = int(rng.integers(len(kinds)))
+    return [i == chosen for i in range(len(kinds))]
+
+
 def oracle_answer(
     oracle: Oracle, env: Any, view: StepView, kind: InteractionKind, time: float
 ) -> Interaction:
@@ -74,10 +97,14 @@ def oracle_answer(
 class OracleTeacher:
     """An oracle asked at each step with probability p that answers after a fixed delay.
 
-    Each requested kind is its own channel with its own draw: with both kinds and p = 0.5 a step
-    gets feedback half of the time, advice half of the time, and both a quarter of the time.
-    Feedback judges ``view.planned_action``, the action shown to the teacher. Events refer to
-    ``view.step`` and happen at ``view.time + delay``; the thesis's oracle has delay 0.
+    ``draw`` says how a teacher of both kinds decides (:data:`envs.teachers.base.Draw`): by
+    default ("step") one draw per step with probability p picks one kind at random, so that an
+    algorithm learning from feedback and advice is taught as often as one learning from either
+    (thesis 5.1: "a probability of 50 % that feedback/advice is given" at each step); with
+    "kind" each kind has its own draw, and with p = 0.5 a step gets feedback half of the time,
+    advice half of the time, both a quarter of the time. Feedback judges
+    ``view.planned_action``, the action shown to the teacher. Events refer to ``view.step`` and
+    happen at ``view.time + delay``; the thesis's oracle has delay 0.
 
     The constructor's ``seed`` is used whenever ``begin_run`` gets None; the same seed gives
     the same events.
@@ -90,9 +117,11 @@ class OracleTeacher:
         probability: float | None = None,
         delay: float = 0.0,
         seed: int | None = None,
+        draw: Draw = "step",
     ) -> None:
         if delay < 0:
             raise ValueError(f"delay must be >= 0 seconds, got {delay}")
+        self.draw = check_draw(draw)
         self.oracle = oracle
         self.kinds = teacher_kinds(kinds)
         self.probability = base_probability(oracle, probability)
@@ -108,8 +137,8 @@ class OracleTeacher:
         """An oracle is the same in every episode."""
 
     def react(self, env: Any, view: StepView) -> list[Interaction]:
-        """Each requested kind with probability p, drawn independently, at ``view.time + delay``."""
-        asked = self._rng.random(len(self.kinds)) < self.probability
+        """The kinds drawn at this step (by ``draw``), answered at ``view.time + delay``."""
+        asked = drawn_kinds(self._rng, self.kinds, self.probability, self.draw)
         time = view.time + self.delay
         return [
             oracle_answer(self.oracle, env, view, kind, time)
@@ -124,15 +153,24 @@ def make_teacher(
     probability: float | None = None,
     human: Mapping[str, Any] | HumanModel | None = None,
     seed: int | None = None,
+    draw: Draw | None = None,
 ) -> OracleTeacher | HumanLikeTeacher:
     """The thesis's oracle teacher when ``human`` is None, else a human-like one so configured.
 
     ``human`` is a settings table (an experiment file's ``[teacher.human]``, say) or a
     ``HumanModel``; ``{}`` gives the model's defaults. An unknown key raises ValueError naming it
-    and the valid ones.
+    and the valid ones. ``draw`` is the rule of :class:`OracleTeacher` (None: its default,
+    "step"); the human-like teacher draws each kind on its own and takes no other rule.
     """
+    if draw is not None:
+        check_draw(draw)
     if human is None:
-        return OracleTeacher(oracle, kinds, probability, seed=seed)
+        return OracleTeacher(oracle, kinds, probability, seed=seed, draw=draw or "step")
+    if draw not in (None, "kind"):
+        raise ValueError(
+            f"draw {draw!r}: the human-like teacher draws each kind on its own; "
+            "leave draw out or set 'kind'"
+        )
     # Imported here: the human-like teacher builds on this module.
     from dataclasses import asdict
 

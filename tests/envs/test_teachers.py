@@ -90,7 +90,9 @@ def sigma(p: float, n: int) -> float:
 
 def test_oracle_answers_at_once_judging_the_planned_action() -> None:
     oracle = FakeOracle()
-    teacher = OracleTeacher(oracle, kinds=("feedback", "advice"), probability=1.0, seed=1)
+    teacher = OracleTeacher(
+        oracle, kinds=("feedback", "advice"), probability=1.0, seed=1, draw="kind"
+    )
     pairs = run_episode(teacher, 200)
     assert len(pairs) == 400
     for v, event in pairs:
@@ -117,8 +119,37 @@ def test_oracle_rate_is_the_probability(probability: float | None, expected: flo
     assert rate == pytest.approx(expected, abs=5 * sigma(expected, N))
 
 
-def test_oracle_kinds_are_independent_channels() -> None:
+def test_oracle_drawing_per_step_speaks_at_rate_p_with_one_kind_at_a_time() -> None:
+    # The default: one draw per step, then feedback or advice with equal chance.
     teacher = OracleTeacher(FakeOracle(), kinds=("feedback", "advice"), probability=0.5, seed=3)
+    assert teacher.draw == "step"
+    kinds_per_step: dict[int, list[str]] = {}
+    for v, event in run_episode(teacher, N):
+        kinds_per_step.setdefault(v.step, []).append(event.kind)
+    assert max(len(kinds) for kinds in kinds_per_step.values()) == 1
+    spoken = len(kinds_per_step) / N
+    feedback = sum(1 for kinds in kinds_per_step.values() if kinds == ["feedback"]) / N
+    assert spoken == pytest.approx(0.5, abs=5 * sigma(0.5, N))
+    assert feedback == pytest.approx(0.25, abs=5 * sigma(0.25, N))
+
+
+def test_a_single_kind_teacher_gives_the_same_events_under_either_draw() -> None:
+    a = run(OracleTeacher(FakeOracle(), kinds=("advice",), draw="step"), 3, 300, seed=7)
+    b = run(OracleTeacher(FakeOracle(), kinds=("advice",), draw="kind"), 3, 300, seed=7)
+    assert a == b
+
+
+def test_an_unknown_draw_is_refused_naming_the_rules() -> None:
+    with pytest.raises(ValueError, match="step, kind"):
+        OracleTeacher(FakeOracle(), draw="each")
+    with pytest.raises(ValueError, match="human-like teacher draws each kind"):
+        make_teacher(FakeOracle(), ("feedback", "advice"), 0.5, human={}, draw="step")
+
+
+def test_oracle_kinds_are_independent_channels_when_drawn_per_kind() -> None:
+    teacher = OracleTeacher(
+        FakeOracle(), kinds=("feedback", "advice"), probability=0.5, seed=3, draw="kind"
+    )
     kinds_per_step: dict[int, set[str]] = {}
     for v, event in run_episode(teacher, N):
         kinds_per_step.setdefault(v.step, set()).add(event.kind)
@@ -295,7 +326,8 @@ def test_same_draws_whatever_the_error_setting() -> None:
 
 def test_default_human_interacts_where_the_oracle_does_only_later() -> None:
     kinds = ("feedback", "advice")
-    oracle = run(OracleTeacher(FakeOracle(), kinds, 0.3), 2, 500, seed=19)
+    # The human-like teacher draws each kind on its own.
+    oracle = run(OracleTeacher(FakeOracle(), kinds, 0.3, draw="kind"), 2, 500, seed=19)
     human = run(HumanLikeTeacher(FakeOracle(), kinds, 0.3), 2, 500, seed=19)
     for plain, late in zip(oracle, human, strict=True):
         at_once = {(e.step, e.kind): e for e in plain}
