@@ -16,7 +16,7 @@ PHI_3 = np.array([1.0, 1.0, 0.0])
 
 
 def test_sarsa_two_steps_with_replacing_traces():
-    sarsa = SarsaLambda(3, 2, alpha=0.5, gamma=0.9, lam=0.8)
+    sarsa = SarsaLambda(3, 2, alpha=0.5, gamma=0.9, lam=0.8, traces="replacing")
     # Step 1: eps = 1 + 0.9 * Q(s2, 1) - Q(s1, 0) = 1; e[0] = phi_1; theta[0] = 0.5 * phi_1.
     sarsa.update(PHI_1, 0, 1.0, PHI_2, 1, False)
     assert sarsa.e == pytest.approx(np.array([[1, 0, 1], [0, 0, 0]]))
@@ -40,6 +40,15 @@ def test_sarsa_trace_kinds_on_a_revisited_feature(traces, row):
     # Decayed row 0 is (0.72, 0, 0.72); phi_3 = (1, 1, 0) replaces or adds.
     sarsa.update(PHI_3, 0, 0.0, PHI_2, 1, False)
     assert sarsa.e[0] == pytest.approx(row)
+
+
+def test_sarsa_accumulates_its_traces_by_default_as_the_thesis_writes():
+    # 3.2.1: xi = gamma lambda xi + grad Q; every environment's SARSA says so in its config.
+    from agents.registry import resolve_config
+
+    assert SarsaLambda(3, 2).traces == "accumulating"
+    for env in ("gridworld", "taxi", "mountain_car"):
+        assert resolve_config("sarsa", env)["q"]["traces"] == "accumulating"
 
 
 def test_sarsa_terminal_and_truncated_bootstraps():

@@ -142,3 +142,15 @@ def test_fixed_weights_and_config_errors():
         weight_rule_from_config({"kind": "traces", "lamda_sim": 0.9})
     with pytest.raises(ValueError, match="unknown kind"):
         weight_rule_from_config({"kind": "sometimes"})
+
+
+def test_the_weight_c_comes_with_the_fusion_unless_set():
+    from agents.registry import resolve_config
+
+    # 5.3.3: C = 50 with Action Biasing, C = 2 with Control Sharing.
+    assert resolve_config("sim_tamer", "lunar_lander")["weights"]["c"] == {"f": 50.0}
+    assert resolve_config("sim_tamer", "lunar_lander", {"fusion": "cs"})["weights"]["c"] == {
+        "f": 2.0
+    }
+    cs = resolve_config("sim", "mountain_car", {"fusion": "cs", "weights": {"c": {"f": 3.0}}})
+    assert cs["weights"]["c"] == {"f": 3.0, "a": 2.0}
