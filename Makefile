@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 DEV_STAMP := $(VENV)/.installed-dev
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: serve demo test test-postgres test-slow soak lint bench browser clean
+.PHONY: serve demo test test-postgres test-slow soak lint bench browser clean results
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -50,6 +50,13 @@ test-postgres: $(DEV_STAMP) browser
 # The full reproductions of the thesis's simulations (minutes each).
 test-slow: $(DEV_STAMP)
 	$(BIN)/python -m pytest -q -m slow
+
+# The simulation results over three experiment seeds each, into docs/results.md (about an hour
+# on 2 cores; runs are kept in results/ and resumed). SEEDS=5 or EXPERIMENTS="gridworld taxi".
+SEEDS ?= 3
+EXPERIMENTS ?=
+results: $(STAMP)
+	$(BIN)/coachable results $(EXPERIMENTS) --seeds $(SEEDS)
 
 # Twenty live sessions for ten minutes: memory stays flat, no row is lost.
 soak: $(DEV_STAMP)

@@ -35,6 +35,11 @@ COMMANDS: list[Command] = [
         "coachable.sweep_command",
     ),
     (
+        "results",
+        "run the experiment files over several seeds; regenerate docs/results.md's tables",
+        "coachable.results_command",
+    ),
+    (
         "serve",
         "run the study server (participant pages and live training sessions)",
         "coachable.serve_command",

@@ -87,3 +87,38 @@ def test_sweep(tmp_path, capsys):
     assert best[1]["score"] == max((r["score"] for r in advice), key=float)
     assert main(["sweep", str(path), "--out", str(out), "--grid", "w.alpha=1"]) == 2
     assert "grid key 'w.alpha'" in capsys.readouterr().err
+
+
+def test_results_regenerates_the_tables_between_their_markers(tmp_path, capsys):
+    from simulation.report import begin_marker, end_marker
+
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    prose = "# Results\n\nHand-written prose.\n\n"
+    (docs / "results.md").write_text(
+        prose + f"{begin_marker('gridworld')}\nold numbers\n{end_marker('gridworld')}\n\nMore.\n"
+    )
+    budget = ("--runs", "1", "--episodes", "2", "--eval-episodes", "1", "--no-figures")
+    out = tmp_path / "runs"
+    args = ["results", "gridworld", "--seeds", "3", "--first-seed", "5", *budget]
+    assert main([*args, "--out", str(out), "--docs", str(docs), "--quiet", "--workers", "1"]) == 0
+    assert "gridworld: 3 seeds" in capsys.readouterr().out
+    document = (docs / "results.md").read_text()
+    assert document.startswith(prose) and document.endswith("\n\nMore.\n")
+    assert "old numbers" not in document
+    assert "Experiment seeds 5, 6, 7 (3 seeds; each 1 runs of 2 episodes" in document
+    assert "| SARSA only learns to find the lower goals. |" in document
+    data = json.loads((docs / "results" / "gridworld.json").read_text())
+    assert data["seeds"] == [5, 6, 7]
+    assert sorted(data["runs"]["TAMER"]) == ["5", "6", "7"]
+    assert len(data["runs"]["TAMER"]["6"]) == 1
+    assert not (docs / "figures" / "gridworld_learning_curves.png").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["gridworld"]
+    assert sorted(p.name for p in (out / "gridworld").iterdir()) == ["seed-5", "seed-6", "seed-7"]
+
+
+def test_results_errors_name_the_argument(tmp_path, capsys):
+    assert main(["results", "human_teacher", "--docs", str(tmp_path)]) == 2
+    assert "EXPERIMENT: no claims are defined for human_teacher" in capsys.readouterr().err
+    assert main(["results", "gridworld", "--seeds", "0", "--docs", str(tmp_path)]) == 2
+    assert "--seeds: expected at least 1, got 0" in capsys.readouterr().err
