@@ -110,7 +110,18 @@ def run(args: argparse.Namespace) -> int:
         reproduction = REPRODUCTIONS[name]
         evidence = reproduction.evidence(results)
         written = write_report(
-            experiment, reproduction, evidence, seeds, out, args.docs, not args.no_figures
+            experiment,
+            reproduction,
+            evidence,
+            seeds,
+            out,
+            args.docs,
+            figures=not args.no_figures,
+            budget={
+                "runs": args.runs,
+                "episodes": args.episodes,
+                "eval_episodes": args.eval_episodes,
+            },
         )
         block = any(p.name == "results.md" for p in written)
         print(

@@ -96,13 +96,20 @@ def write_report(
     out: Path,
     docs: Path,
     figures: bool = True,
+    budget: dict[str, int | None] | None = None,
 ) -> list[Path]:
     """Write the experiment's data, table, block and (if ``figures``) the first seed's figures
-    into ``docs``; the files written."""
+    into ``docs``; the files written. ``budget`` is what the command line changed of the file's
+    (runs, episodes, eval_episodes; None: the file's), kept so the table can be rendered again."""
     name = experiment.name
     tables = docs / "results"
     tables.mkdir(parents=True, exist_ok=True)
-    data = {"experiment": name, "seeds": list(seeds), **evidence.to_json()}
+    data = {
+        "experiment": name,
+        "seeds": list(seeds),
+        "budget": dict(budget or {}),
+        **evidence.to_json(),
+    }
     written = [tables / f"{name}.json", tables / f"{name}.md"]
     written[0].write_text(json.dumps(data, indent=1, ensure_ascii=False) + "\n", encoding="utf-8")
     table = render_table(experiment, reproduction.claims(evidence), seeds, seeds[0])
@@ -129,3 +136,9 @@ def load_evidence(docs: Path, name: str) -> tuple[list[int], Evidence]:
     """The seeds and evidence ``docs/results/<name>.json`` holds."""
     data = json.loads((docs / "results" / f"{name}.json").read_text(encoding="utf-8"))
     return list(data["seeds"]), Evidence.from_json(data)
+
+
+def load_budget(docs: Path, name: str) -> dict[str, int | None]:
+    """The budget the stored runs had beyond the file's (``Experiment.with_budget`` keywords)."""
+    data = json.loads((docs / "results" / f"{name}.json").read_text(encoding="utf-8"))
+    return dict(data.get("budget", {}))

@@ -227,17 +227,24 @@ TAXI = Reproduction(
 # -- Mountain Car without reward (5.2.3, figure 5.7) ---------------------------------------
 
 ORACLE_MC = ("TAMER", "Advice", "Advised TAMER")
+MC_RETURNS = (-200.0, 0.0)
+"""The range of a Mountain Car return: intervals over three seeds are clipped to it."""
+
+
+def _mc(e: Evidence, label: str, number: str) -> str:
+    """A Mountain Car return's estimate over seeds as text."""
+    return e.estimate(label, number, MC_RETURNS).text()
 
 
 def mountain_car_claims(e: Evidence) -> list[Row]:
-    early = {label: e.estimate(label, "train 6-20") for label in ORACLE_MC}
+    early = {label: e.estimate(label, "train 6-20", MC_RETURNS) for label in ORACLE_MC}
     near = all(x.low >= -150 and x.high <= -120 for x in early.values())
     texts, verdicts = [], []
     for label in ORACLE_MC:
         text, verdict = _better(e, "SARSA", label, "eval")
         texts.append(text)
         verdicts.append(verdict)
-    evals = {label: e.estimate(label, "eval") for label in ORACLE_MC}
+    evals = {label: e.estimate(label, "eval", MC_RETURNS) for label in ORACLE_MC}
     spread = max(x.mean for x in evals.values()) - min(x.mean for x in evals.values())
     step, kind = "Advised TAMER", "Advised TAMER (draw per kind)"
     rows = [
@@ -268,7 +275,7 @@ def mountain_car_claims(e: Evidence) -> list[Row]:
                 "(not in the thesis) Advised TAMER with one draw per step against one per kind.",
                 f"interactions per episode {e.estimate(step, 'interactions').text()} against "
                 f"{e.estimate(kind, 'interactions').text()}; evaluation "
-                f"{e.estimate(step, 'eval').text()} against {e.estimate(kind, 'eval').text()}; "
+                f"{_mc(e, step, 'eval')} against {_mc(e, kind, 'eval')}; "
                 f"{e.compare(kind, step, 'eval').text()}",
                 "—",
             )
@@ -310,9 +317,10 @@ def mountain_car_reward_claims(e: Evidence) -> list[Row]:
             "rule: less than 5 points better",
         )
     )
-    texts, verdicts = [], []
+    texts, verdicts, differences = [], [], []
     for label in ("SRL", "Sim TAMER", "Sim Advice", "Sim"):
         c = e.compare("SARSA", label, "eval")
+        differences.append(c.difference)
         texts.append(f"SARSA − {label}: {c.text()}")
         verdicts.append(
             "reproduced"
@@ -326,11 +334,7 @@ def mountain_car_reward_claims(e: Evidence) -> list[Row]:
             "In evaluation the interactive algorithms are slightly worse than SARSA.",
             "evaluation return, " + "; ".join(texts),
             _worst(verdicts),
-            ""
-            if _worst(verdicts) == "reproduced"
-            else "the evaluations differ by a few points "
-            "either way and do not tell the algorithms apart; 150 episodes leave SARSA "
-            "unconverged",
+            _evaluation_note(_worst(verdicts), differences),
         )
     )
     texts, verdicts = [], []
@@ -357,13 +361,24 @@ def mountain_car_reward_claims(e: Evidence) -> list[Row]:
                 "(not in the thesis) Sim with one draw per step against one per kind.",
                 f"interactions per episode {e.estimate(step, 'interactions').text()} against "
                 f"{e.estimate(kind, 'interactions').text()}; mean training return "
-                f"{e.estimate(step, 'train').text()} against {e.estimate(kind, 'train').text()}"
+                f"{_mc(e, step, 'train')} against {_mc(e, kind, 'train')}"
                 f"; {e.compare(kind, step, 'train').text()}; evaluation "
-                f"{e.estimate(step, 'eval').text()} against {e.estimate(kind, 'eval').text()}",
+                f"{_mc(e, step, 'eval')} against {_mc(e, kind, 'eval')}",
                 "—",
             )
         )
     return rows
+
+
+def _evaluation_note(verdict: str, differences: list[float]) -> str:
+    if verdict == "reproduced":
+        return ""
+    if all(d < 0 for d in differences):
+        return (
+            "here every interactive algorithm's models are better than SARSA's, though not "
+            "significantly at 0.01: 150 episodes leave SARSA (Q = −120) short of its final policy"
+        )
+    return "the evaluations differ by a few points either way and do not tell them apart"
 
 
 MOUNTAIN_CAR_REWARD = Reproduction(
@@ -388,7 +403,7 @@ def textbook_claims(e: Evidence) -> list[Row]:
             "mean reaches −110 after roughly 200–220 episodes.",
             f"{TEXTBOOK}: episode {estimate.text(0) if estimate else 'never'}"
             + (f", never in {never} seeds" if never else "")
-            + f"; mean of the last 100 episodes {e.estimate(TEXTBOOK, 'train last 100').text()}",
+            + f"; mean of the last 100 episodes {_mc(e, TEXTBOOK, 'train last 100')}",
             "reproduced" if within else "weaker",
             "rule: the interval lies within episodes 170–250",
         )
@@ -400,7 +415,7 @@ def textbook_claims(e: Evidence) -> list[Row]:
             f"episode {slow.text(0) if slow else 'never'}"
             + (f", never in {slow_never} seeds" if slow_never else "")
             + "; mean of the last 100 episodes "
-            + e.estimate(THESIS_ALPHA, "train last 100").text(),
+            + _mc(e, THESIS_ALPHA, "train last 100"),
             "—",
         )
     )
@@ -408,7 +423,7 @@ def textbook_claims(e: Evidence) -> list[Row]:
         rows.append(
             Row(
                 "(why the textbook row keeps replacing traces) α = 0.5/8 with accumulating traces.",
-                f"mean training return {e.estimate(ACCUMULATING, 'train').text()}",
+                f"mean training return {_mc(e, ACCUMULATING, 'train')}",
                 "—",
             )
         )

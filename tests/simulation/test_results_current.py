@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from simulation.experiment import load_experiment
-from simulation.report import block_of, load_evidence, render_table
+from simulation.report import block_of, load_budget, load_evidence, render_table
 from simulation.reproductions import REPRODUCTIONS
 from simulation.runner import Job, run_job
 
@@ -29,7 +29,7 @@ def _check_runs(name: str, runs: range | None) -> None:
     reproduction = REPRODUCTIONS[name]
     experiment = dataclasses.replace(
         load_experiment(ROOT / "experiments" / f"{name}.toml"), seed=seeds[0]
-    )
+    ).with_budget(**load_budget(DOCS, name))
     for spec in experiment.algorithms:
         stored = evidence.runs[spec.label][seeds[0]]
         for run in runs if runs is not None else range(experiment.runs_of(spec)):
@@ -55,7 +55,9 @@ def test_every_documented_run_of_the_first_seed_is_current(name):
 @pytest.mark.parametrize("name", list(REPRODUCTIONS))
 def test_the_tables_in_results_md_render_the_stored_numbers(name):
     seeds, evidence = load_evidence(DOCS, name)
-    experiment = load_experiment(ROOT / "experiments" / f"{name}.toml")
+    experiment = load_experiment(ROOT / "experiments" / f"{name}.toml").with_budget(
+        **load_budget(DOCS, name)
+    )
     expected = render_table(experiment, REPRODUCTIONS[name].claims(evidence), seeds, seeds[0])
     document = (DOCS / "results.md").read_text(encoding="utf-8")
     assert block_of(document, name) == expected, REGENERATE.format(name=name)
