@@ -65,6 +65,10 @@ class TeacherSpec:
     """The continuous action each of the oracle's actions stands for, when they are not the
     env's own (the discrete Mountain Car oracle teaching MountainCarContinuous: [[-1.0], [0.0],
     [1.0]]); the advice is then the env's discretised action nearest to it."""
+    draw: str | None = None
+    """How a teacher of feedback and advice decides at a step (envs.teachers.base.Draw): "step",
+    one draw with the probability and then one kind at random, or "kind", a draw per kind (about
+    twice the interactions); None: the teacher's default ("step" for the oracle teacher)."""
 
 
 @dataclass(frozen=True)
@@ -296,8 +300,20 @@ def _teacher(source: str, where: str, table: Any) -> TeacherSpec:
             raise _fail(source, f"{where}preference", str(err)) from None
         preference = dict(preference)
     judge = _choice(source, f"{where}judge", table.get("judge", "oracle"), ("oracle", "advantage"))
+    draw = table.get("draw")
+    if draw is not None:
+        from envs.teachers.base import DRAWS
+
+        _choice(source, f"{where}draw", draw, DRAWS)
     return TeacherSpec(
-        oracle, probability, kinds, human, preference, judge, oracle_actions=oracle_actions
+        oracle,
+        probability,
+        kinds,
+        human,
+        preference,
+        judge,
+        oracle_actions=oracle_actions,
+        draw=draw,
     )
 
 
@@ -486,6 +502,6 @@ def _check_teacher(
         if env is not None:
             # One answer on a start state: an oracle whose actions do not fit fails here.
             built.advice(env, env.reset(seed=0)[0])
-        make_teacher(built, kinds, teacher.probability, human=teacher.human)
+        make_teacher(built, kinds, teacher.probability, human=teacher.human, draw=teacher.draw)
     except (TypeError, ValueError) as err:
         raise _fail(source, where, str(err)) from None
