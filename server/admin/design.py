@@ -126,7 +126,11 @@ def spec_of_study(study: Study) -> StudySpec:
                 "env": c.env,
                 "algorithm": c.algorithm,
                 "hyperparameters": c.hyperparameters,
-                "interaction": c.interaction,
+                **(
+                    {"kinds": c.interaction.split("+")}
+                    if "+" in c.interaction
+                    else {"interaction": c.interaction}
+                ),
                 "veto": c.veto,
                 "step_wait_ms": c.step_wait_ms,
                 "interaction_limit": c.interaction_limit,

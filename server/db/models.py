@@ -157,8 +157,9 @@ class Condition(Base):
     algorithm: Mapped[str] = mapped_column(String(40))
     hyperparameters: Mapped[dict[str, Any]] = mapped_column(default=dict)
     """Overrides of the algorithm's defaults on the env (``agents.registry.resolve_config``)."""
-    interaction: Mapped[str] = mapped_column(String(16))
-    """``feedback``, ``advice`` or ``both``."""
+    interaction: Mapped[str] = mapped_column(String(40))
+    """``feedback``, ``advice``, ``both``, ``preference``, or kinds joined by "+"
+    (``feedback+preference``)."""
     veto: Mapped[bool | None] = mapped_column(Boolean, nullable=True, default=None)
     """Whether the planned step may be vetoed; None: as the env says (the taxi)."""
     step_wait_ms: Mapped[int] = mapped_column(Integer)
@@ -382,6 +383,48 @@ class Interaction(Base):
     credited: Mapped[list[Any]] = mapped_column(default=list)
     """[step, weight] pairs the feedback was credited to."""
     planned_after: Mapped[int | None] = mapped_column(Integer, nullable=True)
+
+
+class PreferenceQuery(Base):
+    """A preference query: the two clips shown, and the answer with its raw and corrected times."""
+
+    __tablename__ = "preference_query"
+    __table_args__ = (UniqueConstraint("run_id", "query"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("training_run.id", ondelete="CASCADE"))
+    episode_id: Mapped[int | None] = mapped_column(
+        ForeignKey("episode.id", ondelete="CASCADE"), nullable=True
+    )
+    """The episode after which the query was asked."""
+    query: Mapped[int] = mapped_column(Integer)
+    """The query's id within the run (the ``query`` message's ``id``)."""
+    left_episode: Mapped[int] = mapped_column(Integer)
+    """The left clip's episode (the run's episode index, from 0), first and last step."""
+    left_first: Mapped[int] = mapped_column(Integer)
+    left_last: Mapped[int] = mapped_column(Integer)
+    right_episode: Mapped[int] = mapped_column(Integer)
+    right_first: Mapped[int] = mapped_column(Integer)
+    right_last: Mapped[int] = mapped_column(Integer)
+    left_frames: Mapped[list[Any]] = mapped_column(default=list)
+    """The frame sequence numbers the page plays the left clip from."""
+    right_frames: Mapped[list[Any]] = mapped_column(default=list)
+    t_asked: Mapped[float] = mapped_column()
+    """When the query was sent, server clock."""
+    answer: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    """``left``, ``right``, ``equal``, ``cant_tell``; None: not answered."""
+    client_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    answer_episode_id: Mapped[int | None] = mapped_column(
+        ForeignKey("episode.id", ondelete="SET NULL"), nullable=True
+    )
+    """The episode running when the answer arrived."""
+    t_browser: Mapped[float | None] = mapped_column(nullable=True)
+    t_server: Mapped[float | None] = mapped_column(nullable=True)
+    """The answer on the server's clock (latency-corrected)."""
+    t_received: Mapped[float | None] = mapped_column(nullable=True)
+    clock_offset: Mapped[float | None] = mapped_column(nullable=True)
+    response_s: Mapped[float | None] = mapped_column(nullable=True)
+    """Seconds from the query reaching the page to the answer (both on the server's clock)."""
 
 
 class AttentionEvent(Base):

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 from envs import env_class, make_env, study_info
 from envs.study import ActionInfo
 from server.studies.service import condition_kinds, condition_playout_ms, condition_veto
-from server.studies.spec import KINDS
+from server.studies.spec import interaction_kinds
 
 if TYPE_CHECKING:
     import gymnasium as gym
@@ -79,7 +79,7 @@ class LiveCondition:
             "env": env,
             "algorithm": algorithm,
             "hyperparameters": dict(hyperparameters or {}),
-            "kinds": KINDS[interaction] + (("veto",) if veto else ()),
+            "kinds": interaction_kinds(interaction) + (("veto",) if veto else ()),
             "veto": veto,
             "step_wait": info.step_wait_ms / 1000.0,
             "interaction_limit": info.interaction_limit,

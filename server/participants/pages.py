@@ -66,6 +66,7 @@ from server.participants.service import (
     submit_page,
 )
 from server.studies.service import condition_kinds, get_study
+from server.studies.spec import interaction_kinds
 
 TEMPLATES = Path(__file__).resolve().parents[2] / "web" / "templates"
 REDIRECT_DELAY_S = 5
@@ -271,15 +272,17 @@ def instruction_texts(view: View, conditions: list[Condition], index: int) -> di
     """The instructions of the participant's ``index``-th condition, as the forms word them."""
     condition = conditions[index]
     env = condition.env
-    kinds = ["feedback", "advice"] if condition.interaction == "both" else [condition.interaction]
+    kinds = list(interaction_kinds(condition.interaction))
     body = paragraphs(view.t(f"instructions.{env}.task"))
     for kind in kinds:
-        body += paragraphs(view.t(f"instructions.{env}.{kind}"))
+        # Preference queries look alike in every env: their text is the platform's own.
+        key = "instructions.preference" if kind == "preference" else f"instructions.{env}.{kind}"
+        body += paragraphs(view.t(key))
     veto = "veto" in condition_kinds(condition)
     if veto:
         body.append(view.t("instructions.veto"))
     if condition.interaction_limit is not None:
-        for kind in kinds:
+        for kind in (k for k in kinds if k != "preference"):
             limit = condition.interaction_limit
             body.append(view.t(f"instructions.limit.{kind}", limit=limit, times=times(view, limit)))
         if veto:

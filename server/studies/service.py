@@ -10,7 +10,7 @@ from sqlalchemy.orm import Session, selectinload
 from envs import study_info
 from server.db.models import Condition, Study
 from server.studies.demo import DEMO_STUDY
-from server.studies.spec import KINDS, StudySpec
+from server.studies.spec import StudySpec, interaction_kinds
 
 
 def create_study(session: Session, spec: StudySpec, source: str | None = None) -> Study:
@@ -88,7 +88,8 @@ def condition_veto(condition: Condition) -> bool:
 
 def condition_kinds(condition: Condition) -> tuple[str, ...]:
     """The events a participant may send in ``condition``, the veto included where allowed."""
-    return KINDS[condition.interaction] + (("veto",) if condition_veto(condition) else ())
+    veto = ("veto",) if condition_veto(condition) else ()
+    return interaction_kinds(condition.interaction) + veto
 
 
 def describe_condition(condition: Condition) -> dict[str, Any]:

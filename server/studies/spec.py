@@ -12,13 +12,23 @@ from agents.registry import ALGORITHMS, make_agent
 from envs import ENVS, study_info
 from server.forms.schema import Form, Text, templates
 
-InteractionKind = Literal["feedback", "advice", "both"]
+InteractionKind = Literal["feedback", "advice", "both", "preference"]
+Kind = Literal["feedback", "advice", "preference"]
 KINDS: dict[str, tuple[str, ...]] = {
     "feedback": ("feedback",),
     "advice": ("advice",),
     "both": ("feedback", "advice"),
+    "preference": ("preference",),
 }
 """The events each interaction kind lets a participant send (a veto comes with the env)."""
+
+
+def interaction_kinds(interaction: str) -> tuple[str, ...]:
+    """The kinds of an interaction as stored: a name of ``KINDS`` or kinds joined by "+"
+    (``feedback+preference``)."""
+    return KINDS.get(interaction) or tuple(interaction.split("+"))
+
+
 Playout = Literal["adaptive", "off"]
 """How the training page paints the frames it is sent (``ConditionSpec.playout``)."""
 
@@ -45,7 +55,14 @@ class ConditionSpec(BaseModel):
     algorithm: str
     hyperparameters: dict[str, Any] = Field(default_factory=dict)
     """Overrides of the algorithm's defaults on the env, e.g. ``{"a": {"alpha": 0.05}}``."""
-    interaction: InteractionKind
+    interaction: InteractionKind | None = None
+    """What the participant teaches with; or ``kinds`` for a combination."""
+    kinds: Annotated[list[Kind], Field(min_length=1)] | None = None
+    """A combination of interaction kinds, e.g. ``["feedback", "preference"]``."""
+    preferences: dict[str, Any] | None = None
+    """The query settings of a condition with preferences (``every``, ``queries``, ``budget``,
+    ``clip_steps``, ``selection``, ``when``, ...: ``agents.preferences.settings``), merged
+    into the algorithm's ``preferences`` hyperparameters."""
     veto: bool | None = None
     """Whether the planned step may be vetoed; None: as the env says (the taxi)."""
     step_wait_ms: Annotated[int, Field(ge=1, le=60_000)] | None = None
@@ -73,8 +90,16 @@ class ConditionSpec(BaseModel):
             raise ValueError(
                 f"algorithm: unknown algorithm {self.algorithm!r}; known: {', '.join(ALGORITHMS)}"
             )
-        learns = ALGORITHMS[self.algorithm].kinds
-        for kind in KINDS[self.interaction]:
+        if (self.interaction is None) == (self.kinds is None):
+            raise ValueError(
+                "interaction: give either interaction (feedback, advice, both, preference) "
+                'or kinds (a combination, e.g. kinds = ["feedback", "preference"])'
+            )
+        if self.kinds is not None and len(set(self.kinds)) != len(self.kinds):
+            raise ValueError(f"kinds: each kind once, got {self.kinds}")
+        algorithm = ALGORITHMS[self.algorithm]
+        learns = algorithm.kinds + (("preference",) if algorithm.preferences else ())
+        for kind in self.kind_list():
             if kind not in learns:
                 raise ValueError(
                     f"interaction: {self.algorithm} does not learn from {kind}; "
@@ -83,17 +108,55 @@ class ConditionSpec(BaseModel):
         for path, value in _numbers(self.hyperparameters, "hyperparameters"):
             if not math.isfinite(value):
                 raise ValueError(f"{path}: must be a finite number, got {value}")
+        if self.preferences is not None:
+            if "preference" not in self.kind_list():
+                raise ValueError(
+                    'preferences: query settings need interaction = "preference" or '
+                    '"preference" among the kinds'
+                )
+            from agents.preferences.settings import PreferenceSettings
+
+            try:
+                PreferenceSettings.from_config(self.merged_preferences())
+            except (ValueError, TypeError) as err:
+                raise ValueError(str(err)) from None
         try:
             # Building the agent checks every setting, down to each learner's arguments.
-            make_agent(self.algorithm, self.env, self.hyperparameters)
+            make_agent(self.algorithm, self.env, self.agent_hyperparameters())
         except (ValueError, TypeError) as err:
             raise ValueError(f"hyperparameters: {err}") from None
         return self
 
+    def kind_list(self) -> tuple[str, ...]:
+        """The kinds of interaction the participant may send."""
+        if self.kinds is not None:
+            return tuple(self.kinds)
+        return KINDS[self.interaction or "feedback"]
+
+    def merged_preferences(self) -> dict[str, Any]:
+        """The ``preferences`` hyperparameters with the condition's query settings over them."""
+        return {**self.hyperparameters.get("preferences", {}), **(self.preferences or {})}
+
+    def agent_hyperparameters(self) -> dict[str, Any]:
+        """The hyperparameters the agent is built with (the query settings merged in)."""
+        if self.preferences is None:
+            return self.hyperparameters
+        return {**self.hyperparameters, "preferences": self.merged_preferences()}
+
+    def stored_interaction(self) -> str:
+        """The interaction column: a name of ``KINDS``, or the kinds joined by "+"."""
+        if self.interaction is not None:
+            return self.interaction
+        kinds = self.kind_list()
+        named = next((name for name, ks in KINDS.items() if ks == kinds), None)
+        return named or "+".join(kinds)
+
     def resolved(self) -> dict[str, Any]:
         """The condition's columns with the env's defaults filled in."""
         info = study_info(self.env)
-        data = self.model_dump()
+        data = self.model_dump(exclude={"kinds", "preferences"})
+        data["interaction"] = self.stored_interaction()
+        data["hyperparameters"] = self.agent_hyperparameters()
         if data["step_wait_ms"] is None:
             data["step_wait_ms"] = info.step_wait_ms
         if data["interaction_limit"] == "env":
