@@ -21,6 +21,10 @@ class Refusal(StrEnum):
     """Advice of an action the env does not have."""
     STALE_STEP = "stale_step"
     """A veto of a step that is no longer the planned one."""
+    UNKNOWN_QUERY = "unknown_query"
+    """An answer to a preference query that was never asked (or was withdrawn)."""
+    ANSWERED = "answered"
+    """A second answer to a preference query."""
     # Decided by the live session, before the episode sees the event:
     DUPLICATE = "duplicate"
     UNKNOWN_FRAME = "unknown_frame"

@@ -26,6 +26,7 @@ from server.db.models import (
     Evaluation,
     Interaction,
     Participant,
+    PreferenceQuery,
     QuestionnaireResponse,
     Step,
     Study,
@@ -51,6 +52,7 @@ def participant_tables(participant_id: int) -> list[tuple[str, Any, Any]]:
     return [
         ("steps", Step, Step.episode_id.in_(episodes)),
         ("interactions", Interaction, Interaction.run_id.in_(runs)),
+        ("preference queries", PreferenceQuery, PreferenceQuery.run_id.in_(runs)),
         ("attention events", AttentionEvent, AttentionEvent.participant_id == participant_id),
         ("checkpoints", Checkpoint, Checkpoint.run_id.in_(runs)),
         ("evaluations", Evaluation, Evaluation.run_id.in_(runs)),

@@ -21,6 +21,7 @@ from server.db.models import (
     Evaluation,
     Interaction,
     Participant,
+    PreferenceQuery,
     QuestionnaireResponse,
     Step,
     Study,
@@ -131,6 +132,7 @@ TABLE_MODELS: dict[str, Any] = {
     "episodes": Episode,
     "steps": Step,
     "interactions": Interaction,
+    "preference_queries": PreferenceQuery,
     "evaluations": Evaluation,
     "attention_events": AttentionEvent,
 }
@@ -172,6 +174,9 @@ def study_tables(session: Session, study: Study) -> dict[str, list[Row]]:
         "episodes": rows(session, Episode, lambda q: q.where(Episode.run_id.in_(runs))),
         "steps": rows(session, Step, lambda q: q.where(Step.episode_id.in_(episodes))),
         "interactions": rows(session, Interaction, lambda q: q.where(Interaction.run_id.in_(runs))),
+        "preference_queries": rows(
+            session, PreferenceQuery, lambda q: q.where(PreferenceQuery.run_id.in_(runs))
+        ),
         "evaluations": evaluations,
         "evaluation_episodes": evaluation_episode_rows(evaluations),
         "attention_events": rows(

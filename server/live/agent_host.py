@@ -17,6 +17,7 @@ from PIL import Image
 
 from agents.agent import FusionAgent
 from agents.episode import Episode
+from agents.refusal import Refusal
 from agents.registry import make_agent
 from envs.frames import FrameEncoder
 from envs.teachers.base import Interaction
@@ -28,6 +29,7 @@ from server.live.worker_api import (
     EventResult,
     Frame,
     Paint,
+    QueryAnswer,
     RunSpec,
     StepRow,
 )
@@ -80,6 +82,18 @@ class AgentHost:
         self.encode = PIPELINES[spec.pipeline]()
         self.episode: Episode | None = None
         self._png = b""
+        from agents.preferences.queries import QuerySource  # torch: the worker's import only
+
+        self.queries: QuerySource | None = (
+            None
+            if spec.familiarization or not spec.condition.takes("preference")
+            else QuerySource.for_agent(self.agent, seed=spec.seed)
+        )
+        """The run's preference queries (None: the condition asks none). Its recent clips
+        and pending queries are not in the checkpoint: a resumed run asks from the episodes
+        played after it resumed, and the queries it had not been answered are withdrawn."""
+        self.index: int | None = None
+        self._recorded = False
 
     def _current(self) -> Episode:
         if self.episode is None:
@@ -117,13 +131,15 @@ class AgentHost:
         for paint in paints:
             episode.show(paint.t, step=paint.step)
 
-    def start(self, seed: int, t: float, t_show: float) -> Frame:
-        """A new episode at ``t``, its first frame expected on screen at ``t_show``."""
+    def start(self, seed: int, t: float, t_show: float, index: int | None = None) -> Frame:
+        """A new episode at ``t`` (the run's ``index``-th, counted from 0), its first frame
+        expected on screen at ``t_show``."""
         c = self.spec.condition
+        self.index, self._recorded = index, False
         self.episode = Episode(
             self.env,
             self.agent,
-            kinds=tuple(k for k in c.kinds if k != "veto"),
+            kinds=tuple(k for k in c.kinds if k in ("feedback", "advice")),
             interaction_limit=c.interaction_limit,
             veto=c.veto,
         )
@@ -178,6 +194,7 @@ class AgentHost:
             weights={k: float(v) for k, v in record.weights.items()},
         )
         if episode.done:
+            self._record()
             return Advanced(step=step, end=self.summary())
         episode.show(t_show)
         return Advanced(step=step, frame=self._frame(render=True))
@@ -190,7 +207,49 @@ class AgentHost:
     def abort(self, outcome: str) -> EpisodeSummary:
         """End the episode early (reset, finished, interrupted)."""
         self._current().abort(outcome)
+        self._record()
         return self.summary()
+
+    def _record(self) -> None:
+        """The episode that ended gives the query source its clips (once)."""
+        episode = self._current()
+        if self.queries is None or self.index is None or self._recorded or not episode.steps:
+            return
+        self._recorded = True
+        self.queries.record(self.index, episode)
+
+    def ask(self) -> list[dict[str, Any]]:
+        """The preference queries to show after the episode that ended (none when not due)."""
+        if self.queries is None or self.index is None or not self._recorded:
+            return []
+        if not self.queries.due(self.index):
+            return []
+        return [query.describe() for query in self.queries.next_queries()]
+
+    def answer(self, query: int, answer: str) -> QueryAnswer:
+        """Take the answer to query ``query`` and train r̂ on it at once (between steps, as
+        every update); refused for a query that is unknown or answered already."""
+        source = self.queries
+        if source is None:
+            return QueryAnswer(False, Refusal.WRONG_KIND, "this run asks no preference queries")
+        answered = {c.query.id for c in source.log.answered}
+        if query in answered:
+            return QueryAnswer(False, Refusal.ANSWERED, f"query {query} was answered before")
+        try:
+            source.answer(query, answer)
+        except ValueError:
+            return QueryAnswer(False, Refusal.UNKNOWN_QUERY, f"query {query} was never asked")
+        loss = source.update() if source.needs_update else float("nan")
+        return QueryAnswer(True, None, None, loss=None if np.isnan(loss) else float(loss))
+
+    def withdraw(self) -> list[int]:
+        """Withdraw every query still waiting (the run ends); returns their ids."""
+        if self.queries is None:
+            return []
+        ids = list(self.queries.pending)
+        for query in ids:
+            self.queries.withdraw(query)
+        return ids
 
     def save(self) -> bytes:
         """The agent's complete learning state, loadable without the server."""

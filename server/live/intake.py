@@ -24,6 +24,7 @@ from agents.refusal import Refusal
 from server.db.engine import StorageError
 from server.live.protocol import (
     Ack,
+    Answer,
     AnyBrowserMessage,
     ErrorMessage,
     Fatal,
@@ -34,6 +35,7 @@ from server.live.protocol import (
     Reset,
     Shown,
 )
+from server.live.queries import QueryDesk
 from server.live.recorder import Recorder
 from server.live.status import EpisodeState, SessionState
 from server.live.worker_api import Event, EventResult, Frame, Paint
@@ -59,6 +61,7 @@ class Intake:
         time_tolerance: float,
         command: Callable[[str], None],
         replan: Callable[[EpisodeState, Frame], Awaitable[None]],
+        queries: QueryDesk | None = None,
     ) -> None:
         self.state = state
         self.recorder = recorder
@@ -68,6 +71,8 @@ class Intake:
         """Hands a reset or a finish to the run loop."""
         self.replan = replan
         """Sends the current step again with the plan an event changed."""
+        self.queries = queries
+        """Takes the answers to preference queries."""
         self.seen: set[str] = set()
         """Event ids taken in this run (a replayed id is refused)."""
         self.in_flight: set[asyncio.Task[Any]] = set()
@@ -104,6 +109,12 @@ class Intake:
             self._shown(message, received, page)
         elif isinstance(message, Reset | Finish):
             self._control(message, received, page)
+        elif isinstance(message, Answer):
+            if self.queries is None:
+                text = "this session asks no preference queries"
+                page.refuse(ErrorMessage(code=Refusal.WRONG_KIND, message=text), received)
+            else:
+                self.queries.receive(message, received, page, self.time_tolerance)
         elif isinstance(message, Hello):
             again = ErrorMessage(code=Refusal.BAD_MESSAGE, message="hello was sent already")
             page.refuse(again, received)

@@ -13,9 +13,19 @@ import struct
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, ValidationError
+from pydantic import Field, TypeAdapter, ValidationError
 
 from agents.refusal import Refusal
+from server.live.query_messages import Answer, ClipRef, QueryClosed, QueryMessage
+from server.live.wire import (
+    BROWSER_TIME_MAX,
+    MAX_SAFE_INTEGER,
+    PRINTABLE,
+    BrowserTime,
+    EventId,
+    Seq,
+    _Message,
+)
 
 PROTOCOL_VERSION = 1
 
@@ -52,24 +62,18 @@ class Closing(StrEnum):
 ErrorCode = Refusal | Fatal | Closing
 """Every ``error.code`` the server sends."""
 
-MAX_SAFE_INTEGER = 2**53 - 1
-"""The largest integer a page's JavaScript holds exactly (``Number.MAX_SAFE_INTEGER``)."""
-BROWSER_TIME_MAX = 1e14
-"""Milliseconds since the epoch no browser clock reaches (the year 5138): larger times are
-refused, so clock arithmetic on them cannot overflow."""
-
-BrowserTime = Annotated[FiniteFloat, Field(ge=0, le=BROWSER_TIME_MAX)]
-"""Milliseconds since the Unix epoch on the browser's clock."""
-PRINTABLE = r"^[!-~]+$"
-"""Printable ASCII without spaces: what tokens and event ids are made of (never a NUL, which
-PostgreSQL refuses in text)."""
-EventId = Annotated[str, Field(min_length=1, max_length=64, pattern=PRINTABLE)]
-"""The browser's id of an interaction event, unique within a run."""
-Seq = Annotated[int, Field(ge=0, le=MAX_SAFE_INTEGER)]
-
-
-class _Message(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+__all__ = [
+    "BROWSER_TIME_MAX",
+    "MAX_SAFE_INTEGER",
+    "PRINTABLE",
+    "Answer",
+    "BrowserTime",
+    "ClipRef",
+    "EventId",
+    "QueryClosed",
+    "QueryMessage",
+    "Seq",
+]
 
 
 # -- browser -> server ---------------------------------------------------------------------------
@@ -143,12 +147,22 @@ class Finish(_Message):
     t: BrowserTime
 
 
-AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Reset | Finish
+AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Answer | Reset | Finish
 BrowserMessage = Annotated[AnyBrowserMessage, Field(discriminator="type")]
 InteractionMessage = Feedback | Advice | Veto
-EventMessage = Feedback | Advice | Veto | Reset | Finish
+EventMessage = Feedback | Advice | Veto | Answer | Reset | Finish
 """What a participant does (a key press or a click): counted against the event rate limit."""
-BROWSER_TYPES = ("hello", "pong", "shown", "feedback", "advice", "veto", "reset", "finish")
+BROWSER_TYPES = (
+    "hello",
+    "pong",
+    "shown",
+    "feedback",
+    "advice",
+    "veto",
+    "answer",
+    "reset",
+    "finish",
+)
 
 _browser = TypeAdapter(BrowserMessage)
 
@@ -364,5 +378,15 @@ def decode_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
 
 
 ServerMessage = (
-    Welcome | Ping | RunStart | Countdown | EpisodeEnd | RunEnd | TrainingEnd | Ack | ErrorMessage
+    Welcome
+    | Ping
+    | RunStart
+    | Countdown
+    | EpisodeEnd
+    | RunEnd
+    | TrainingEnd
+    | QueryMessage
+    | QueryClosed
+    | Ack
+    | ErrorMessage
 )

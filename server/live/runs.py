@@ -19,6 +19,7 @@ from pydantic import BaseModel
 from server.live import store
 from server.live.intake import Intake
 from server.live.protocol import Countdown, EpisodeEnd, FrameHeader, RunEnd, RunStart, encode_frame
+from server.live.queries import QueryDesk
 from server.live.recorder import Recorder
 from server.live.scheduler import DeadlineSchedule, lateness_summary
 from server.live.status import EpisodeState, RunPlan, SessionState
@@ -65,13 +66,16 @@ class RunLoop:
         services: LiveServices,
         intake: Intake,
         recorder: Recorder,
+        queries: QueryDesk | None = None,
     ) -> None:
         self.session = session
         self.state = state
         self.services = services
         self.intake = intake
         self.recorder = recorder
+        self.queries = queries
         self._command: str | None = None
+        self._last_episode: int | None = None
         self._wake = asyncio.Event()
 
     def command(self, name: str) -> None:
@@ -125,6 +129,10 @@ class RunLoop:
                 await services.db.run(
                     store.save_checkpoint, plan.run_id, "episode", done, index, agent
                 )
+                if self.queries is not None and done < plan.episodes:  # none after the last
+                    await self.queries.ask(plan, run, self._last_episode)
+        if self.queries is not None:
+            await self.queries.close_run(run)
         if not plan.familiarization:
             agent = await run.save()
             await services.db.run(store.save_checkpoint, plan.run_id, "run", done, index, agent)
@@ -164,7 +172,7 @@ class RunLoop:
         self.state.begin(ep)
         self._command = None
         t = clock.now()
-        frame = await run.start(seed, t, t + self.intake.display_latency())
+        frame = await run.start(seed, t, t + self.intake.display_latency(), index)
         schedule = DeadlineSchedule(self.state.condition.step_wait, anchor=t)
         ep.running = True
         schedule.sent(0, await self.send_frame(ep, frame, first=True, due=schedule.due(0)))
@@ -296,6 +304,9 @@ class RunLoop:
         if ep.late_open:
             ep.late_open = False
             end = await run.summary()  # the late events are counted in it
+        if self.queries is not None:
+            self.queries.episode_over(ep)
+        self._last_episode = ep.episode_id
         dropped_late = ep.screen.close()
         self.state.episode = None
         sync = page.sync if page is not None else None

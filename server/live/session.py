@@ -30,6 +30,7 @@ from server.live.protocol import (
     TrainingEnd,
     Welcome,
 )
+from server.live.queries import QueryDesk
 from server.live.recorder import Recorder
 from server.live.runs import RunLoop
 from server.live.services import LiveServices
@@ -66,14 +67,16 @@ class LiveSession:
             services.writer,
             services.settings.writer_interval,
         )
+        self.queries = QueryDesk(self.state, services, self.send)
         self.intake = Intake(
             self.state,
             self.recorder,
             services.settings.ws_time_tolerance,
             command=lambda name: self.runs.command(name),
             replan=lambda ep, frame: self.runs.replan(ep, frame),
+            queries=self.queries,
         )
-        self.runs = RunLoop(self, self.state, services, self.intake, self.recorder)
+        self.runs = RunLoop(self, self.state, services, self.intake, self.recorder, self.queries)
         self.connection: Connection | None = None
         self.task: asyncio.Task[None] | None = None
         self.resent: list[BaseModel] = []
@@ -176,7 +179,7 @@ class LiveSession:
     @property
     def events_in_flight(self) -> set[asyncio.Task[Any]]:
         """The tasks still committing (then acknowledging) events the page sent."""
-        return self.intake.in_flight
+        return self.intake.in_flight | self.queries.in_flight
 
     async def wait_connected(self) -> Connection:
         """The attached page, once its clock is synced; waits while there is none."""

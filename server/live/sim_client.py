@@ -151,6 +151,10 @@ class SimulatedPage:
         self.answered: dict[str, float] = {}
         """True seconds at which each event's ack or refusal reached the page, by event id."""
         self.on_screen: Paint | None = None
+        self.headers: dict[int, dict[str, Any]] = {}
+        """Every frame's header by sequence number (a page keeps the frames for its clips)."""
+        self.queries_shown: dict[int, float] = {}
+        """Browser seconds at which each preference query arrived, by its id."""
         self._ids = itertools.count(1)
         self._origin = time.time()
         self._mono = time.monotonic()
@@ -255,6 +259,8 @@ class SimulatedPage:
         if message.get("type") == "ping":
             self.send({"type": "pong", "id": message["id"], "t": self.browser_time() * 1000.0})
             return
+        if message.get("type") == "query":
+            self.queries_shown[message["id"]] = self.browser_time()
         self.messages.append(message)
         ref = message.get("id") if message.get("type") == "ack" else message.get("ref")
         if isinstance(ref, str):
@@ -264,6 +270,7 @@ class SimulatedPage:
     def _frame(self, data: bytes) -> None:
         header, _png = decode_frame(data)
         self.frames_received += 1
+        self.headers[int(header["seq"])] = header
         self._unpainted = header  # a newer frame replaces one not painted yet
         if self._paint_at is None:
             refresh = self.network.refresh
@@ -318,6 +325,15 @@ class SimulatedPage:
         self.presses.append(press)
         self.send(message)
         return press
+
+    def answer(self, query: int, answer: str) -> str:
+        """Answer preference query ``query`` now; returns the event's id."""
+        t = self.browser_time()
+        event_id = f"e{next(self._ids)}-{self.rng.getrandbits(32):08x}"
+        shown = self.queries_shown.get(query, t)
+        message = {"type": "answer", "id": event_id, "query": query, "answer": answer}
+        self.send({**message, "t": t * 1000.0, "shown": shown * 1000.0})
+        return event_id
 
     async def wait_for(
         self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 30.0, start: int = 0

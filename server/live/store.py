@@ -20,6 +20,7 @@ from server.db.models import (
     Episode,
     Interaction,
     Participant,
+    PreferenceQuery,
     Study,
     TrainingRun,
     utcnow,
@@ -243,3 +244,17 @@ def finish_training(session: Session, participant_id: int, page: int) -> int:
     if participant.progress == page:
         advance(participant)
     return participant.progress
+
+
+def add_query(session: Session, row: dict[str, Any]) -> None:
+    """Store a preference query as it was sent (its answer comes later)."""
+    session.add(PreferenceQuery(**row))
+
+
+def answer_query(session: Session, run_id: int, query: int, values: dict[str, Any]) -> None:
+    """Store the answer to query ``query`` of run ``run_id``."""
+    session.execute(
+        update(PreferenceQuery)
+        .where(PreferenceQuery.run_id == run_id, PreferenceQuery.query == query)
+        .values(**values)
+    )

@@ -125,6 +125,17 @@ class EventResult:
     """The current step again with its new plan, when the event changed the plan."""
 
 
+@dataclass(frozen=True)
+class QueryAnswer:
+    """What the run made of a preference answer: taken (and r̂ trained) or refused."""
+
+    accepted: bool
+    refusal: Refusal | None
+    reason: str | None
+    loss: float | None = None
+    """The reward model's loss after the update it ran on the answer."""
+
+
 class RunHandle:
     """A session's run on its worker: one method per request, each answered by a future."""
 
@@ -139,9 +150,24 @@ class RunHandle:
         """Build the run's env and agent (new, or from the checkpoint)."""
         return self._call("open", spec)
 
-    def start(self, seed: int, t: float, t_show: float) -> asyncio.Future[Frame]:
-        """A new episode at ``t``; its first frame is expected on screen at ``t_show``."""
-        return self._call("start", seed, t, t_show)
+    def start(
+        self, seed: int, t: float, t_show: float, index: int | None = None
+    ) -> asyncio.Future[Frame]:
+        """A new episode at ``t`` (the run's ``index``-th); its first frame is expected on
+        screen at ``t_show``."""
+        return self._call("start", seed, t, t_show, index)
+
+    def ask(self) -> asyncio.Future[list[dict[str, Any]]]:
+        """The preference queries due after the episode that ended (described)."""
+        return self._call("ask")
+
+    def answer(self, query: int, answer: str) -> asyncio.Future[QueryAnswer]:
+        """A participant's answer to a preference query; r̂ is trained on it."""
+        return self._call("answer", query, answer)
+
+    def withdraw(self) -> asyncio.Future[list[int]]:
+        """The queries still waiting are withdrawn (the run ends)."""
+        return self._call("withdraw")
 
     def interact(self, paints: list[Paint], event: Event) -> asyncio.Future[EventResult]:
         """Put measured paints into the credit window, then apply ``event``."""

@@ -27,7 +27,18 @@ from typing import Any
 log = logging.getLogger(__name__)
 
 _HEADER = struct.Struct(">I")
-_OPS = {"start", "interact", "advance", "reshow", "abort", "summary", "save"}
+_OPS = {
+    "start",
+    "interact",
+    "advance",
+    "reshow",
+    "abort",
+    "summary",
+    "save",
+    "ask",
+    "answer",
+    "withdraw",
+}
 """The ``AgentHost`` methods a request may call (besides ``open`` and ``close``)."""
 
 

@@ -20,6 +20,7 @@ from server.db.models import (
     Evaluation,
     Interaction,
     Participant,
+    PreferenceQuery,
     QuestionnaireResponse,
     Step,
     TrainingRun,
@@ -34,6 +35,7 @@ from tests.server.conftest import add_study, fast_condition, join_training, star
 TABLES = {
     Step: "steps",
     Interaction: "interactions",
+    PreferenceQuery: "preference queries",
     AttentionEvent: "attention events",
     Checkpoint: "checkpoints",
     Evaluation: "evaluations",
@@ -87,6 +89,7 @@ def test_a_withdrawal_deletes_every_row_of_the_participant_and_nothing_else(
     assert held == {
         "steps": 2 * 3 * 4 * 3,
         "interactions": held["interactions"],
+        "preference queries": 0,
         "attention events": 1,
         "checkpoints": 1,
         "evaluations": 1,

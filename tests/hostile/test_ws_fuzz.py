@@ -26,6 +26,7 @@ from server.live.protocol import (
     BROWSER_TYPES,
     MAX_SAFE_INTEGER,
     Advice,
+    Answer,
     Feedback,
     Finish,
     Hello,
@@ -47,6 +48,7 @@ MODELS = {
     "feedback": Feedback,
     "advice": Advice,
     "veto": Veto,
+    "answer": Answer,
     "reset": Reset,
     "finish": Finish,
 }
@@ -57,6 +59,7 @@ FIELDS = {
     "feedback": {"id": "text", "value": "value", "t": "time", "frame": "seq?"},
     "advice": {"id": "text", "action": "seq", "t": "time", "frame": "seq?"},
     "veto": {"id": "text", "t": "time", "frame": "seq?"},
+    "answer": {"id": "text", "query": "seq", "answer": "choice", "t": "time", "shown": "time"},
     "reset": {"t": "time"},
     "finish": {"t": "time"},
 }
@@ -83,6 +86,7 @@ def valid(kind: str, n: int) -> dict[str, Any]:
         "feedback": {"id": f"fz-{n}", "value": 1, "t": t, "frame": None},
         "advice": {"id": f"fz-{n}", "action": 0, "t": t, "frame": None},
         "veto": {"id": f"fz-{n}", "t": t, "frame": None},
+        "answer": {"id": f"fz-{n}", "query": 0, "answer": "left", "t": t, "shown": t},
         "reset": {"t": t},
         "finish": {"t": t},
     }[kind]
@@ -107,6 +111,12 @@ WRONG = {
     | st.integers().filter(lambda v: v not in (1, -1))
     | st.floats().filter(lambda v: v not in (1.0, -1.0))
     | st.text(max_size=8)
+    | _containers,
+    "choice": st.none()
+    | st.booleans()
+    | st.integers()
+    | st.floats()
+    | st.text(max_size=8).filter(lambda v: v not in ("left", "right", "equal", "cant_tell"))
     | _containers,
 }
 """Values of a JSON type each field never takes (strict: no "1" for 1, no 1.0 for a seq)."""

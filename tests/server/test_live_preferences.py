@@ -1,0 +1,142 @@
+"""Preference queries and COACH in the live study: a simulated page over a real socket."""
+
+from __future__ import annotations
+
+import asyncio
+
+import numpy as np
+from sqlalchemy import select
+
+from agents.agent import FusionAgent
+from agents.preferences.learner import preference_learner
+from server.db.models import Checkpoint, PreferenceQuery
+from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
+from server.live.sim_preferences import PreferenceOracle
+from tests.server.conftest import add_study, fast_condition, join_training
+from tests.server.test_live import run_rows
+
+
+def final_agent(db, run_id):
+    with db.sessions() as session:
+        data = session.scalar(
+            select(Checkpoint.agent).where(Checkpoint.run_id == run_id, Checkpoint.kind == "run")
+        )
+    return FusionAgent.load(data)
+
+
+def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_learns(
+    live_server,
+):
+    condition = fast_condition(
+        name="Preferences",
+        algorithm="preference",
+        interaction="preference",
+        hyperparameters={},
+        episodes_per_run=3,
+        step_wait_ms=10,
+        preferences={"every": 1, "queries": 3, "clip_steps": 10, "selection": "random"},
+    )
+    add_study(live_server.db, "prefs", condition)
+    token = join_training(live_server.url, "prefs")
+    oracle = PreferenceOracle("mountain_car")
+
+    async def scenario():
+        page = SimulatedPage(live_server.ws_url, token, Network(delay=0.003), seed=3)
+        await page.open()
+        welcome = await page.wait_type("welcome")
+        assert "preference" in welcome["kinds"]
+        query = await page.wait_type("query", timeout=60)
+        assert query["when"] == "between" and query["step_wait_ms"] == 10
+        for side in ("left", "right"):
+            clip = query[side]
+            # One frame per step the page was sent, and the frame after the last step.
+            assert len(clip["frames"]) in (
+                clip["last"] - clip["first"] + 1,
+                clip["last"] - clip["first"] + 2,
+            )
+            assert all(seq in page.headers for seq in clip["frames"])
+            assert all(
+                page.headers[s]["step"] == clip["first"] + i for i, s in enumerate(clip["frames"])
+            )
+        first = page.answer(query["id"], oracle.answer(page, query))
+        twice = page.answer(query["id"], "left")
+        never = page.answer(10_000, "right")
+        await page.wait_for(lambda m: m.get("ref") == never)
+        answered = {first}
+        start = 0
+        while True:
+            message = await page.wait_for(
+                lambda m: m["type"] in ("query", "training_end"), timeout=120, start=start
+            )
+            start = page.messages.index(message) + 1
+            if message["type"] == "training_end":
+                break
+            if message["id"] != query["id"]:
+                answered.add(page.answer(message["id"], oracle.answer(page, message)))
+        await page.close()
+        return page, answered, first, twice, never
+
+    page, answered, first, twice, never = asyncio.run(scenario())
+    refusals = {m["ref"]: m["code"] for m in page.messages if m["type"] == "error"}
+    assert refusals == {twice: "answered", never: "unknown_query"}
+    acked = {m["id"] for m in page.messages if m["type"] == "ack" and m["kind"] == "answer"}
+    assert acked == answered
+    runs, episodes, _, _ = run_rows(live_server.db, token)
+    with live_server.db.sessions() as session:
+        rows = list(
+            session.scalars(
+                select(PreferenceQuery)
+                .where(PreferenceQuery.run_id == runs[0].id)
+                .order_by(PreferenceQuery.query)
+            )
+        )
+    asked = [m for m in page.messages if m["type"] == "query"]
+    assert [r.query for r in rows] == [m["id"] for m in asked]
+    stored = {r.client_id: r for r in rows if r.answer is not None}
+    assert set(stored) == answered
+    for row in stored.values():
+        assert row.answer in ("left", "right", "equal")
+        assert row.t_received >= row.t_server - 0.1 and row.response_s >= 0
+        assert row.left_last - row.left_first + 1 == 10 and len(row.left_frames) >= 10
+    # The reward model learned from the answers: the final checkpoint holds them, and r̂ is not
+    # the untrained zero any more.
+    model = preference_learner(final_agent(live_server.db, runs[0].id)).model
+    learned = [c for c in model.comparisons if c.answer.value != "cant_tell"]
+    assert len(learned) == len(answered)
+    phis = np.stack([c.query.left.phis[0] for c in learned])
+    actions = np.array([int(c.query.left.actions[0]) for c in learned])
+    assert np.ptp(model.predict(phis, actions)) > 0
+
+
+def test_an_answer_in_a_condition_without_preferences_is_refused_and_coach_trains_from_feedback(
+    live_server,
+):
+    condition = fast_condition(
+        name="COACH",
+        algorithm="coach",
+        interaction="feedback",
+        hyperparameters={},
+        episodes_per_run=2,
+        step_wait_ms=10,
+    )
+    add_study(live_server.db, "coach", condition)
+    token = join_training(live_server.url, "coach")
+
+    async def scenario():
+        behaviour = OracleBehaviour("mountain_car", ("feedback",), 0.5, seed=2)
+        page = SimulatedPage(live_server.ws_url, token, Network(delay=0.003), behaviour, seed=2)
+        await page.open()
+        await page.wait_paint(lambda p: p.step >= 5)
+        wrong = page.answer(0, "left")
+        await page.wait_type("training_end", timeout=120)
+        await page.close()
+        return page, wrong
+
+    page, wrong = asyncio.run(scenario())
+    refusals = {m["ref"]: m["code"] for m in page.messages if m["type"] == "error"}
+    assert refusals.get(wrong) == "wrong_kind"
+    runs, _, _, events = run_rows(live_server.db, token)
+    accepted = [e for e in events if e.accepted and e.kind == "feedback"]
+    assert accepted and all(e.credited for e in accepted)
+    coach = final_agent(live_server.db, runs[0].id).channels["f"].learner
+    assert np.abs(coach.model.theta).sum() > 0  # the actor moved from its zero start
