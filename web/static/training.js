@@ -8,6 +8,7 @@
 import { FrameQueue, decodeFrame, drawFrame } from "./frames.js";
 import { icon } from "./icons.js";
 import { Playout } from "./playout.js";
+import { PreferencePanel } from "./preferences.js";
 
 const root = document.getElementById("training");
 const M = JSON.parse(document.getElementById("messages").textContent);
@@ -47,6 +48,7 @@ const now = () => performance.timeOrigin + performance.now();
 const state = {
   ws: null,
   welcome: null,
+  preferences: null, // the preference queries' panel (conditions with preferences)
   onScreen: null, // header of the frame painted last
   frames: new FrameQueue(), // decoded, waiting for a paint
   playout: new Playout(null),
@@ -162,6 +164,12 @@ function control(message) {
     case "training_end":
       trainingEnd();
       return;
+    case "query":
+      state.preferences?.query(message);
+      return;
+    case "query_closed":
+      state.preferences?.closed(message.ids);
+      return;
     case "ack":
       ack(message);
       return;
@@ -188,6 +196,9 @@ function welcome(message) {
     banner(null);
   }
   buildControls(message);
+  if (message.kinds.includes("preference") && !state.preferences) {
+    state.preferences = new PreferencePanel({ t, send, now, before: $("controls") });
+  }
 }
 
 function runStart(message) {
@@ -204,6 +215,7 @@ function runStart(message) {
 
 function countdown(message) {
   state.running = false;
+  state.preferences?.inCountdown(true);
   updateButtons();
   // The end the server set, on this clock: a countdown that arrives late (resent after a
   // reconnect, or held up on the way) shows the seconds really left, not all of them.
@@ -285,6 +297,7 @@ function trainingEnd() {
 }
 
 function ack(message) {
+  if (state.preferences?.reply(message)) return;
   if (message.interactions_left !== undefined) showLeft(message.interactions_left);
   const labels = {
     feedback: null,
@@ -300,6 +313,7 @@ function ack(message) {
 }
 
 function error(message) {
+  state.preferences?.reply(message);
   if (message.code.startsWith("storage_") && message.ref) {
     // The event is kept and retried: its ack comes once it is committed.
     $("sent").textContent = t("errors.storage_pending");
@@ -325,6 +339,7 @@ function error(message) {
 async function frame(data) {
   const arrived = now();
   const { header, png } = decodeFrame(data);
+  state.preferences?.keep(header.seq, png);
   const stream = state.frames.stream;
   const atOnce = state.playout.arrive(header);
   const bitmap = await createImageBitmap(png);
@@ -334,6 +349,7 @@ async function frame(data) {
   if (!state.frames.add(stream, { header, bitmap, due, delay, arrived, ready })) return;
   if (!state.running) {
     state.running = true;
+    state.preferences?.inCountdown(false);
     hideMessage();
     clearSent(); // "no episode is running" and the last episode's notes are over
     updateButtons();
@@ -590,6 +606,7 @@ function onKey(event) {
   const welcome = state.welcome;
   if (!welcome || event.ctrlKey || event.metaKey || event.altKey) return;
   if (event.target instanceof HTMLInputElement || event.target instanceof HTMLTextAreaElement) return;
+  if (state.preferences?.onKey(event)) return;
   const key = event.key;
   let handled = null;
   if (welcome.kinds.includes("feedback")) {
