@@ -51,3 +51,13 @@ def test_the_new_algorithms_are_conditions(algorithm):
 def test_bad_preference_settings_name_the_field(fields, says):
     with pytest.raises(ValidationError, match=says):
         condition(**fields)
+
+
+def test_the_preference_template_validates_and_round_trips():
+    from server.admin.design import spec_from_toml, spec_to_toml, templates
+
+    spec = spec_from_toml(templates()["mountain-car-preferences"])
+    kinds = [c.kind_list() for c in spec.conditions]
+    assert kinds == [("preference",), ("feedback",), ("feedback", "preference")]
+    assert spec.conditions[0].resolved()["hyperparameters"]["preferences"]["budget"] == 14
+    assert spec_from_toml(spec_to_toml(spec)) == spec
