@@ -11,7 +11,15 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from server.admin.deps import CurrentAdmin
-from server.admin.replay import Recording, Replay, Replays, load_recording, timeline
+from server.admin.replay import (
+    Recording,
+    Replay,
+    Replays,
+    frame_starts,
+    load_recording,
+    timeline,
+)
+from server.admin.replay_queries import episode_queries
 from server.admin.templates import page
 from server.admin.withdrawal import held_data
 from server.db.models import Condition, Episode, Participant, Study, TrainingRun
@@ -217,9 +225,13 @@ async def fresh_replay(request: Request, recording: Recording) -> Replay:
 async def api_timeline(
     episode_id: int, request: Request, admin: CurrentAdmin, db: DbDep
 ) -> dict[str, Any]:
-    """The episode's steps, frames and interactions (at their corrected times) for its replay."""
+    """The episode's steps, frames, interactions and preference queries (at their corrected
+    times) for its replay."""
     recording = await recording_of(db, episode_id)
-    return timeline(recording, await fresh_replay(request, recording))
+    data = timeline(recording, await fresh_replay(request, recording))
+    t0 = frame_starts(recording)[0]
+    data["queries"] = await db.run(episode_queries, episode_id, t0)
+    return data
 
 
 @router.get("/api/admin/episodes/{episode_id}/frames/{k}.png")

@@ -14,7 +14,9 @@ import asyncio
 import logging
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
+
+from pydantic import BaseModel
 
 from agents.refusal import Refusal
 from server.db.engine import StorageError
@@ -42,6 +44,15 @@ KEPT_EPISODES = 20
 """Episodes whose frame numbers are kept for the clips (more than a query source draws from)."""
 
 
+class QueryAnswered(BaseModel):
+    """What the researcher's live view is told of a stored answer (not sent to the page)."""
+
+    type: Literal["query_answered"] = "query_answered"
+    id: int
+    answer: str
+    response_s: float
+
+
 @dataclass
 class OpenQuery:
     """A query sent and not answered yet."""
@@ -54,11 +65,13 @@ class OpenQuery:
 class QueryDesk:
     """The preference queries of one session."""
 
-    def __init__(self, state: SessionState, services: LiveServices, send: Any) -> None:
+    def __init__(self, state: SessionState, services: LiveServices, send: Any, mirror: Any) -> None:
         self.state = state
         self.services = services
         self.send = send
         """Sends a message to the page and its live views."""
+        self.mirror = mirror
+        """Sends a message to the live views alone."""
         self._frames: OrderedDict[int, dict[int, int]] = OrderedDict()
         self.open: dict[int, OpenQuery] = {}
         self.answered: set[int] = set()
@@ -221,3 +234,6 @@ class QueryDesk:
             interactions_left=None,
         )
         await self.send(ack)  # to the page and its live views
+        self.mirror(
+            QueryAnswered(id=message.query, answer=message.answer, response_s=values["response_s"])
+        )

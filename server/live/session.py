@@ -67,7 +67,7 @@ class LiveSession:
             services.writer,
             services.settings.writer_interval,
         )
-        self.queries = QueryDesk(self.state, services, self.send)
+        self.queries = QueryDesk(self.state, services, self.send, self.viewers.mirror)
         self.intake = Intake(
             self.state,
             self.recorder,

@@ -9,6 +9,7 @@ from sqlalchemy import select
 
 from agents.agent import FusionAgent
 from agents.preferences.learner import preference_learner
+from server.admin.replay_queries import episode_queries
 from server.db.models import Checkpoint, PreferenceQuery
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 from server.live.sim_preferences import PreferenceOracle
@@ -98,6 +99,13 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         assert row.answer in ("left", "right", "equal")
         assert row.t_received >= row.t_server - 0.1 and row.response_s >= 0
         assert row.left_last - row.left_first + 1 == 10 and len(row.left_frames) >= 10
+    # The replay of the episode after which the first query was asked lists it with its answer.
+    first_row = next(r for r in rows if r.query == asked[0]["id"])
+    with live_server.db.sessions() as session:
+        replayed = episode_queries(session, first_row.episode_id, 0.0)
+    mine = next(q for q in replayed if q["query"] == first_row.query)
+    assert mine["asked_after"] and mine["answer"] == first_row.answer
+    assert mine["left"]["first"] == first_row.left_first
     # The reward model learned from the answers: the final checkpoint holds them, and r̂ is not
     # the untrained zero any more.
     model = preference_learner(final_agent(live_server.db, runs[0].id)).model

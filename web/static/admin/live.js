@@ -105,6 +105,14 @@ function control(message) {
     case "interaction":
       interaction(message);
       return;
+    case "query": {
+      const clip = (c) => `episode ${c.episode + 1}, steps ${c.first}–${c.last}`;
+      notice(`Preference query ${message.id}: ${clip(message.left)} or ${clip(message.right)}`);
+      return;
+    }
+    case "query_answered":
+      notice(`Preference query ${message.id} answered: ${message.answer} (${message.response_s.toFixed(1)} s)`);
+      return;
     default:
       return;
   }

@@ -286,6 +286,21 @@ function eventsTable() {
   if (!T.interactions.length) row(["No interactions in this episode."], body);
 }
 
+function queriesTable() {
+  const queries = T.queries ?? [];
+  $("queries").hidden = queries.length === 0;
+  const body = $("queries").querySelector("tbody");
+  body.replaceChildren();
+  const clip = (c) => `episode ${c.episode + 1}, steps ${c.first}–${c.last}`;
+  for (const q of queries) {
+    const asked = q.asked_after ? "after this episode" : "earlier";
+    const answer = q.answer ?? "not answered";
+    const when = q.answered_here && q.t !== null ? fixed(q.t) : "–";
+    const response = q.response_s === null ? "–" : fixed(q.response_s);
+    row([String(q.query), clip(q.left), clip(q.right), asked, answer, when, response], body);
+  }
+}
+
 function observationsTable() {
   $("observations").hidden = false;
   const body = $("observations").querySelector("tbody");
@@ -326,6 +341,7 @@ async function load() {
   }
   $("play").disabled = T.frames.playable === 0;
   eventsTable();
+  queriesTable();
   drawTimeline();
   show(0);
   $("play").addEventListener("click", () => (state.playing ? pause() : play()));
