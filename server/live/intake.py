@@ -29,6 +29,7 @@ from server.live.protocol import (
     ErrorMessage,
     Fatal,
     Finish,
+    Frames,
     Hello,
     InteractionMessage,
     Pong,
@@ -109,10 +110,12 @@ class Intake:
             self._shown(message, received, page)
         elif isinstance(message, Reset | Finish):
             self._control(message, received, page)
-        elif isinstance(message, Answer):
+        elif isinstance(message, Answer | Frames):
             if self.queries is None:
                 text = "this session asks no preference queries"
                 page.refuse(ErrorMessage(code=Refusal.WRONG_KIND, message=text), received)
+            elif isinstance(message, Frames):
+                self.queries.resend(message, received, page)
             else:
                 self.queries.receive(message, received, page, self.time_tolerance)
         elif isinstance(message, Hello):

@@ -16,7 +16,7 @@ from typing import Annotated, Any, Literal
 from pydantic import Field, TypeAdapter, ValidationError
 
 from agents.refusal import Refusal
-from server.live.query_messages import Answer, ClipRef, QueryClosed, QueryMessage
+from server.live.query_messages import Answer, ClipRef, Frames, QueryClosed, QueryMessage
 from server.live.wire import (
     BROWSER_TIME_MAX,
     MAX_SAFE_INTEGER,
@@ -70,6 +70,7 @@ __all__ = [
     "BrowserTime",
     "ClipRef",
     "EventId",
+    "Frames",
     "QueryClosed",
     "QueryMessage",
     "Seq",
@@ -147,10 +148,12 @@ class Finish(_Message):
     t: BrowserTime
 
 
-AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Answer | Reset | Finish
+AnyBrowserMessage = (
+    Hello | Pong | Shown | Feedback | Advice | Veto | Answer | Frames | Reset | Finish
+)
 BrowserMessage = Annotated[AnyBrowserMessage, Field(discriminator="type")]
 InteractionMessage = Feedback | Advice | Veto
-EventMessage = Feedback | Advice | Veto | Answer | Reset | Finish
+EventMessage = Feedback | Advice | Veto | Answer | Frames | Reset | Finish
 """What a participant does (a key press or a click): counted against the event rate limit."""
 BROWSER_TYPES = (
     "hello",
@@ -160,6 +163,7 @@ BROWSER_TYPES = (
     "advice",
     "veto",
     "answer",
+    "frames",
     "reset",
     "finish",
 )

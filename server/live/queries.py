@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import struct
 from collections import OrderedDict
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
@@ -27,9 +28,11 @@ from server.live.protocol import (
     ClipRef,
     ErrorMessage,
     Fatal,
+    Frames,
     QueryClosed,
     QueryMessage,
 )
+from server.live.query_messages import ClipFrame
 from server.live.status import EpisodeState, RunPlan, SessionState
 from server.live.worker_api import QueryAnswer, RunHandle
 from server.live.workers import WorkerError
@@ -42,6 +45,9 @@ log = logging.getLogger(__name__)
 
 KEPT_EPISODES = 20
 """Episodes whose frame numbers are kept for the clips (more than a query source draws from)."""
+PNG_EPISODES = 6
+"""Episodes whose pictures are kept to send again to a page that lost them (one more than the
+query source's default ``recent``); the pictures of open queries are kept until they close."""
 
 
 class QueryAnswered(BaseModel):
@@ -60,6 +66,12 @@ class OpenQuery:
     run_id: int
     t_asked: float
     stored: asyncio.Task[None]
+    message: QueryMessage
+
+    @property
+    def frames(self) -> tuple[int, ...]:
+        """The frames of both clips."""
+        return self.message.left.frames + self.message.right.frames
 
 
 class QueryDesk:
@@ -76,6 +88,10 @@ class QueryDesk:
         self.open: dict[int, OpenQuery] = {}
         self.answered: set[int] = set()
         self.seen: set[str] = set()
+        self._pngs: OrderedDict[int, dict[int, bytes]] = OrderedDict()
+        """The first frame of each step's picture, by episode and sequence number."""
+        self._resent: set[tuple[int, int]] = set()
+        """(query, page) pairs whose frames were sent again: once per page."""
         self.in_flight: set[asyncio.Task[Any]] = set()
 
     @property
@@ -97,6 +113,22 @@ class QueryDesk:
         self._frames[ep.index] = first
         while len(self._frames) > KEPT_EPISODES:
             self._frames.popitem(last=False)
+
+    def keep_png(self, index: int, seq: int, png: bytes) -> None:
+        """Keep the picture of frame ``seq`` (a step's first) of episode ``index``."""
+        if not self.active:
+            return
+        self._pngs.setdefault(index, {})[seq] = png
+        while len(self._pngs) > PNG_EPISODES:
+            _, dropped = self._pngs.popitem(last=False)
+            wanted = {s for q in self.open.values() for s in q.frames}
+            if wanted & dropped.keys():
+                kept = {s: p for s, p in dropped.items() if s in wanted}
+                self._pngs.setdefault(-1, {}).update(kept)  # open queries' frames
+                self._pngs.move_to_end(-1)
+
+    def _png(self, seq: int) -> bytes | None:
+        return next((pngs[seq] for pngs in self._pngs.values() if seq in pngs), None)
 
     def _clip(self, clip: dict[str, int]) -> ClipRef:
         frames = self._frames.get(clip["episode"], {})
@@ -134,7 +166,11 @@ class QueryDesk:
                 "t_asked": t,
             }
             stored = asyncio.create_task(self._store(store.add_query, row))
-            self.open[query["id"]] = OpenQuery(plan.run_id, t, stored)
+            self.open[query["id"]] = OpenQuery(plan.run_id, t, stored, message)
+
+    def reopen(self) -> list[QueryMessage]:
+        """The open queries, sent again to a page that came back (it asks for their frames)."""
+        return [q.message for q in self.open.values()]
 
     async def close_run(self, run: RunHandle) -> None:
         """The run ends: the queries still open are withdrawn and the page is told."""
@@ -146,6 +182,7 @@ class QueryDesk:
         if ids:
             await self.send(QueryClosed(ids=tuple(ids)))
         self._frames.clear()
+        self._pngs.clear()
 
     async def _store(self, fn: Any, *args: Any) -> None:
         """Run a store function, tried again while the database refuses."""
@@ -190,6 +227,31 @@ class QueryDesk:
         task = asyncio.create_task(self._complete(message, query, future, values, page))
         self.in_flight.add(task)
         task.add_done_callback(self.in_flight.discard)
+
+    def resend(self, message: Frames, received: float, page: Connection) -> None:
+        """Send the frames of an open query's clips again, each as a ``clip_frame``."""
+        query = self.open.get(message.query)
+        wrong = None
+        if not self.active:
+            wrong = (Refusal.WRONG_KIND, "this condition asks no preference queries")
+        elif query is None:
+            wrong = (Refusal.UNKNOWN_QUERY, f"query {message.query} is not open")
+        elif (message.query, id(page)) in self._resent:
+            text = f"the frames of query {message.query} were sent to this page again already"
+            wrong = (Refusal.DUPLICATE, text)
+        if wrong is not None:
+            page.refuse(ErrorMessage(code=wrong[0], message=wrong[1]), received)
+            return
+        self._resent.add((message.query, id(page)))
+        for seq in dict.fromkeys(query.frames):
+            png = self._png(seq)
+            if png is not None:
+                head = ClipFrame(seq=seq, query=message.query).model_dump_json().encode()
+                task = asyncio.create_task(
+                    page.send_bytes(struct.pack(">I", len(head)) + head + png)
+                )
+                self.in_flight.add(task)
+                task.add_done_callback(self.in_flight.discard)
 
     def _check(self, message: Answer) -> tuple[Refusal, str] | None:
         if not self.active:

@@ -21,6 +21,23 @@ class Answer(_Message):
     """When the query appeared on the page (its response time is ``t - shown``)."""
 
 
+class Frames(_Message):
+    """The page lacks frames of preference query ``query`` (it reloaded since they were sent):
+    the server sends them again, each as a binary ``clip_frame`` message."""
+
+    type: Literal["frames"]
+    query: Seq
+
+
+class ClipFrame(_Message):
+    """The JSON header of a binary ``clip_frame`` message: frame ``seq`` sent again for the
+    clips of query ``query``, to be kept, not painted."""
+
+    type: Literal["clip_frame"] = "clip_frame"
+    seq: int
+    query: int
+
+
 class ClipRef(_Message):
     """A clip of a preference query: steps ``first`` to ``last`` of the run's episode
     ``episode`` (counted from 0), played from the frames ``frames`` (sequence numbers the page

@@ -264,6 +264,8 @@ class RunLoop:
         ep.screen.sent_frame(seq, frame.step, first, t)
         if first:
             ep.due[frame.step] = due
+            if self.queries is not None:
+                self.queries.keep_png(ep.index, seq, frame.png)
         await self.session.send_frame(encode_frame(header, frame.png))
         return t
 

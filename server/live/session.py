@@ -127,7 +127,7 @@ class LiveSession:
     async def attach(self, page: Connection, hello: Hello) -> None:
         """A page connected (or came back): tell it where the session stands."""
         await page.send(self.welcome(self.task is not None))
-        for message in self.resent:
+        for message in [*self.resent, *self.queries.reopen()]:
             await page.send(message)
         previous, self.connection = self.connection, page
         if previous is not None and previous is not page:

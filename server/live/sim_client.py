@@ -153,6 +153,8 @@ class SimulatedPage:
         self.on_screen: Paint | None = None
         self.headers: dict[int, dict[str, Any]] = {}
         """Every frame's header by sequence number (a page keeps the frames for its clips)."""
+        self.clip_frames: dict[int, list[int]] = {}
+        """The frames each query's clips were sent again with (``frames``), by query id."""
         self.queries_shown: dict[int, float] = {}
         """Browser seconds at which each preference query arrived, by its id."""
         self._ids = itertools.count(1)
@@ -269,6 +271,10 @@ class SimulatedPage:
 
     def _frame(self, data: bytes) -> None:
         header, _png = decode_frame(data)
+        if header.get("type") == "clip_frame":  # a clip's frame sent again: kept, not painted
+            self.clip_frames.setdefault(int(header["query"]), []).append(int(header["seq"]))
+            self._changed.set()
+            return
         self.frames_received += 1
         self.headers[int(header["seq"])] = header
         self._unpainted = header  # a newer frame replaces one not painted yet

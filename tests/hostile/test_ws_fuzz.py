@@ -29,6 +29,7 @@ from server.live.protocol import (
     Answer,
     Feedback,
     Finish,
+    Frames,
     Hello,
     Pong,
     ProtocolError,
@@ -49,6 +50,7 @@ MODELS = {
     "advice": Advice,
     "veto": Veto,
     "answer": Answer,
+    "frames": Frames,
     "reset": Reset,
     "finish": Finish,
 }
@@ -60,6 +62,7 @@ FIELDS = {
     "advice": {"id": "text", "action": "seq", "t": "time", "frame": "seq?"},
     "veto": {"id": "text", "t": "time", "frame": "seq?"},
     "answer": {"id": "text", "query": "seq", "answer": "choice", "t": "time", "shown": "time"},
+    "frames": {"query": "seq"},
     "reset": {"t": "time"},
     "finish": {"t": "time"},
 }
@@ -87,6 +90,7 @@ def valid(kind: str, n: int) -> dict[str, Any]:
         "advice": {"id": f"fz-{n}", "action": 0, "t": t, "frame": None},
         "veto": {"id": f"fz-{n}", "t": t, "frame": None},
         "answer": {"id": f"fz-{n}", "query": 0, "answer": "left", "t": t, "shown": t},
+        "frames": {"query": 0},
         "reset": {"t": t},
         "finish": {"t": t},
     }[kind]

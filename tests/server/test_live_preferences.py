@@ -59,6 +59,17 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
             assert all(
                 page.headers[s]["step"] == clip["first"] + i for i, s in enumerate(clip["frames"])
             )
+        # A page that lost the clips' frames has them sent again, once.
+        page.send({"type": "frames", "query": query["id"]})
+        page.send({"type": "frames", "query": query["id"]})
+        page.send({"type": "frames", "query": 10_000})
+        await page.wait_for(lambda m: m.get("code") == "unknown_query")
+        wanted = list(dict.fromkeys(query["left"]["frames"] + query["right"]["frames"]))
+        for _ in range(500):  # the frames may come after the refusal
+            if len(page.clip_frames.get(query["id"], [])) >= len(wanted):
+                break
+            await asyncio.sleep(0.01)
+        assert page.clip_frames[query["id"]] == wanted
         first = page.answer(query["id"], oracle.answer(page, query))
         twice = page.answer(query["id"], "left")
         never = page.answer(10_000, "right")
@@ -78,8 +89,10 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         return page, answered, first, twice, never
 
     page, answered, first, twice, never = asyncio.run(scenario())
-    refusals = {m["ref"]: m["code"] for m in page.messages if m["type"] == "error"}
+    refusals = {m["ref"]: m["code"] for m in page.messages if m["type"] == "error" and m["ref"]}
     assert refusals == {twice: "answered", never: "unknown_query"}
+    unreferenced = [m["code"] for m in page.messages if m["type"] == "error" and not m["ref"]]
+    assert unreferenced == ["duplicate", "unknown_query"]
     acked = {m["id"] for m in page.messages if m["type"] == "ack" and m["kind"] == "answer"}
     assert acked == answered
     runs, episodes, _, _ = run_rows(live_server.db, token)

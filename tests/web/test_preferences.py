@@ -41,7 +41,7 @@ def test_a_participant_answers_preference_queries_by_key_and_button(
         algorithm="preference",
         interaction="preference",
         hyperparameters={},
-        episodes_per_run=3,
+        episodes_per_run=4,
         step_wait_ms=10,
         preferences={"every": 1, "queries": 2, "clip_steps": 10, "selection": "random"},
     )
@@ -63,8 +63,13 @@ def test_a_participant_answers_preference_queries_by_key_and_button(
     note = page.locator("#preference-note")
     page.keyboard.press("ArrowLeft")
     note.filter(has_text=t(lang, "training.query_sent")).wait_for()
-    # The next query, answered by its button.
+    # A reload loses the frames the page held: the open queries come again and the page has
+    # their frames sent again. The next query is answered by its button.
+    sent: list[str] = []
+    page.on("websocket", lambda ws: ws.on("framesent", lambda data: sent.append(str(data))))
+    page.reload()
     panel.get_by_text(t(lang, "training.query_title")).wait_for()
+    assert any('"type":"frames"' in data for data in sent), sent[:3]
     page.get_by_test_id("answer-equal").filter(has_text=t(lang, "training.query_equal")).click()
     note.filter(has_text=t(lang, "training.query_sent")).wait_for()
 

@@ -5,6 +5,7 @@
 // can't tell) or the buttons under the clips.
 
 const KEPT_FRAMES = 6000; // a few episodes of Mountain Car: more than the clips draw from
+const FETCH_WAIT_MS = 3000; // how long a query waits for its frames sent again
 const KEYS = { ArrowLeft: "left", ArrowRight: "right", "=": "equal", "?": "cant_tell" };
 
 export class PreferencePanel {
@@ -22,10 +23,12 @@ export class PreferencePanel {
     this.el = this.build(before);
   }
 
-  /** Keep frame ``seq`` for the clips of later queries. */
-  keep(seq, png) {
+  /** Keep frame ``seq`` for the clips of later queries (``again``: a ``clip_frame`` the
+   * server sent again for a query whose frames the page lacked). */
+  keep(seq, png, again = false) {
     this.frames.set(seq, png);
     if (this.frames.size > KEPT_FRAMES) this.frames.delete(this.frames.keys().next().value);
+    if (again) this.next();
   }
 
   build(before) {
@@ -90,9 +93,23 @@ export class PreferencePanel {
     if (this.current) return;
     const at = this.waiting.findIndex((q) => q.when === "between" || this.countdown);
     if (at < 0) return;
-    const [message] = this.waiting.splice(at, 1);
+    const message = this.waiting[at];
     const have = (clip) => clip.frames.length > 0 && clip.frames.every((s) => this.frames.has(s));
-    if (!have(message.left) || !have(message.right)) return this.next(); // frames lost (a reload)
+    if (!have(message.left) || !have(message.right)) {
+      // The page lost the frames (it reloaded): the server sends them again, once.
+      if (!message.fetching) {
+        message.fetching = true;
+        this.send({ type: "frames", query: message.id });
+        // Frames the server no longer holds never come: the query is left unanswered.
+        setTimeout(() => {
+          if (!this.waiting.includes(message)) return;
+          this.waiting = this.waiting.filter((q) => q !== message);
+          this.next();
+        }, FETCH_WAIT_MS);
+      }
+      return;
+    }
+    this.waiting.splice(at, 1);
     this.show(message);
   }
 

@@ -339,6 +339,7 @@ function error(message) {
 async function frame(data) {
   const arrived = now();
   const { header, png } = decodeFrame(data);
+  if (header.type === "clip_frame") return state.preferences?.keep(header.seq, png, true);
   state.preferences?.keep(header.seq, png);
   const stream = state.frames.stream;
   const atOnce = state.playout.arrive(header);
