@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -90,8 +91,17 @@ class AgentHost:
             else QuerySource.for_agent(self.agent, seed=spec.seed)
         )
         """The run's preference queries (None: the condition asks none). Its recent clips
-        and pending queries are not in the checkpoint: a resumed run asks from the episodes
-        played after it resumed, and the queries it had not been answered are withdrawn."""
+        and pending queries are not in the checkpoint (the answers are, in the reward model):
+        a resumed run draws its clips from the episodes played after it resumed, and the
+        queries still open before are not taken any more (``unknown_query``)."""
+        if self.queries is not None and spec.queries_asked:
+            # The ids go on after those asked before the checkpoint (they are unique in a run),
+            # and the budget counts them.
+            source, asked = self.queries, spec.queries_asked
+            source._next_id = asked
+            if source.settings.budget is not None:
+                budget = max(source.settings.budget - asked, 0)
+                source.settings = replace(source.settings, budget=budget)
         self.index: int | None = None
         self._recorded = False
 

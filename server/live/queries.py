@@ -114,6 +114,14 @@ class QueryDesk:
         while len(self._frames) > KEPT_EPISODES:
             self._frames.popitem(last=False)
 
+    def new_run(self, answered: list[int]) -> None:
+        """A run starts (or resumes): the queries its earlier part had answered."""
+        self.open.clear()
+        self.answered = set(answered)
+        self._resent.clear()
+        self._frames.clear()
+        self._pngs.clear()
+
     def keep_png(self, index: int, seq: int, png: bytes) -> None:
         """Keep the picture of frame ``seq`` (a step's first) of episode ``index``."""
         if not self.active:

@@ -94,6 +94,10 @@ class RunLoop:
         worker = await services.pool.assign(session.key)
         run = self.state.run = RunHandle(worker, session.key)
         self.intake.new_run(await services.db.run(store.run_event_ids, plan.run_id))
+        asked = 0
+        if self.queries is not None and self.queries.active and not plan.familiarization:
+            asked, answered = await services.db.run(store.run_queries, plan.run_id)
+            self.queries.new_run(answered)
         spec = RunSpec(
             condition=c,
             seed=plan.seed,
@@ -101,6 +105,7 @@ class RunLoop:
             familiarization=plan.familiarization,
             checkpoint=plan.checkpoint,
             pipeline=services.settings.frame_pipeline,
+            queries_asked=asked,
         )
         await run.open(spec)
         run_start = RunStart(

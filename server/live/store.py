@@ -258,3 +258,13 @@ def answer_query(session: Session, run_id: int, query: int, values: dict[str, An
         .where(PreferenceQuery.run_id == run_id, PreferenceQuery.query == query)
         .values(**values)
     )
+
+
+def run_queries(session: Session, run_id: int) -> tuple[int, list[int]]:
+    """How many preference queries run ``run_id`` asked, and the ids of those answered."""
+    rows = session.execute(
+        select(PreferenceQuery.query, PreferenceQuery.answer).where(
+            PreferenceQuery.run_id == run_id
+        )
+    ).all()
+    return len(rows), [q for q, answer in rows if answer is not None]

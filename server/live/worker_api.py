@@ -35,6 +35,9 @@ class RunSpec:
     checkpoint: bytes | None = None
     """The agent's saved state to continue from (None: a new agent)."""
     pipeline: str = "palette"
+    queries_asked: int = 0
+    """Preference queries the run asked before its checkpoint: a resumed run numbers its
+    queries on from there and asks only what is left of its budget."""
 
 
 @dataclass(frozen=True)

@@ -11,8 +11,11 @@ from agents.agent import FusionAgent
 from agents.preferences.learner import preference_learner
 from server.admin.replay_queries import episode_queries
 from server.db.models import Checkpoint, PreferenceQuery
+from server.live.agent_host import AgentHost
+from server.live.condition import LiveCondition
 from server.live.sim_client import Network, OracleBehaviour, SimulatedPage
 from server.live.sim_preferences import PreferenceOracle
+from server.live.worker_api import RunSpec
 from tests.server.conftest import add_study, fast_condition, join_training
 from tests.server.test_live import run_rows
 
@@ -33,7 +36,8 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         algorithm="preference",
         interaction="preference",
         hyperparameters={},
-        episodes_per_run=3,
+        episodes_per_run=2,
+        runs=2,
         step_wait_ms=10,
         preferences={"every": 1, "queries": 3, "clip_steps": 10, "selection": "random"},
     )
@@ -83,7 +87,7 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
             start = page.messages.index(message) + 1
             if message["type"] == "training_end":
                 break
-            if message["id"] != query["id"]:
+            if message is not query:  # run 2 numbers its queries from 0 again
                 answered.add(page.answer(message["id"], oracle.answer(page, message)))
         await page.close()
         return page, answered, first, twice, never
@@ -100,8 +104,8 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         rows = list(
             session.scalars(
                 select(PreferenceQuery)
-                .where(PreferenceQuery.run_id == runs[0].id)
-                .order_by(PreferenceQuery.query)
+                .where(PreferenceQuery.run_id.in_([r.id for r in runs]))
+                .order_by(PreferenceQuery.run_id, PreferenceQuery.query)
             )
         )
     asked = [m for m in page.messages if m["type"] == "query"]
@@ -119,11 +123,12 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
     mine = next(q for q in replayed if q["query"] == first_row.query)
     assert mine["asked_after"] and mine["answer"] == first_row.answer
     assert mine["left"]["first"] == first_row.left_first
-    # The reward model learned from the answers: the final checkpoint holds them, and r̂ is not
-    # the untrained zero any more.
-    model = preference_learner(final_agent(live_server.db, runs[0].id)).model
+    assert len(runs) == 2 and {r.run_id for r in stored.values()} == {runs[0].id, runs[1].id}
+    # The reward model learned from the answers: the final checkpoint of each run holds its
+    # answers, and r̂ is not the untrained zero any more.
+    model = preference_learner(final_agent(live_server.db, runs[1].id)).model
     learned = [c for c in model.comparisons if c.answer.value != "cant_tell"]
-    assert len(learned) == len(answered)
+    assert len(learned) == sum(r.run_id == runs[1].id for r in stored.values())
     phis = np.stack([c.query.left.phis[0] for c in learned])
     actions = np.array([int(c.query.left.actions[0]) for c in learned])
     assert np.ptp(model.predict(phis, actions)) > 0
@@ -161,3 +166,22 @@ def test_an_answer_in_a_condition_without_preferences_is_refused_and_coach_train
     assert accepted and all(e.credited for e in accepted)
     coach = final_agent(live_server.db, runs[0].id).channels["f"].learner
     assert np.abs(coach.model.theta).sum() > 0  # the actor moved from its zero start
+
+
+def test_a_resumed_run_numbers_its_queries_on_and_keeps_its_budget():
+    condition = LiveCondition.of(
+        "mountain_car",
+        "preference",
+        "preference",
+        hyperparameters={"preferences": {"budget": 5, "clip_steps": 5}},
+    )
+    host = AgentHost(RunSpec(condition, seed=1, episodes=3, queries_asked=3))
+    assert host.queries.budget_left == 2
+    host.start(seed=1, t=0.0, t_show=0.0, index=4)
+    for k in range(10):
+        host.advance([], 0.1 * (k + 1), 0.1 * (k + 1))
+    host.abort("reset")
+    assert [q["id"] for q in host.ask()] == [3]
+    assert host.answer(3, "left").accepted
+    assert host.answer(3, "left").refusal == "answered"
+    assert host.answer(0, "left").refusal == "unknown_query"
