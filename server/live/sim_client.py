@@ -153,6 +153,11 @@ class SimulatedPage:
         self.on_screen: Paint | None = None
         self.headers: dict[int, dict[str, Any]] = {}
         """Every frame's header by sequence number (a page keeps the frames for its clips)."""
+        self.answerer: Callable[[SimulatedPage, dict[str, Any]], str] | None = None
+        """Answers each preference query as it arrives (after ``answer_after`` seconds)."""
+        self.answer_after = 1.0
+        self.answers: dict[str, dict[str, Any]] = {}
+        """Every answer the page sent, by its event id."""
         self.clip_frames: dict[int, list[int]] = {}
         """The frames each query's clips were sent again with (``frames``), by query id."""
         self.queries_shown: dict[int, float] = {}
@@ -263,6 +268,10 @@ class SimulatedPage:
             return
         if message.get("type") == "query":
             self.queries_shown[message["id"]] = self.browser_time()
+            if self.answerer is not None:
+                answer = self.answerer(self, message)
+                loop = asyncio.get_running_loop()
+                loop.call_later(self.answer_after, lambda: self.answer(message["id"], answer))
         self.messages.append(message)
         ref = message.get("id") if message.get("type") == "ack" else message.get("ref")
         if isinstance(ref, str):
@@ -338,6 +347,7 @@ class SimulatedPage:
         event_id = f"e{next(self._ids)}-{self.rng.getrandbits(32):08x}"
         shown = self.queries_shown.get(query, t)
         message = {"type": "answer", "id": event_id, "query": query, "answer": answer}
+        self.answers[event_id] = message
         self.send({**message, "t": t * 1000.0, "shown": shown * 1000.0})
         return event_id
 

@@ -19,7 +19,9 @@ from typing import Any
 
 import httpx
 
+from envs.teachers.preference_teachers import POTENTIALS
 from server.live.sim_client import Network, Paint, SimulatedPage
+from server.live.sim_preferences import PreferenceOracle
 from server.participants.check_client import check_url, take_check
 from server.pilot.answers import plausible_answers
 from server.pilot.service import form_of_page, mark_pilot
@@ -118,6 +120,8 @@ async def train(target: PilotTarget, token: str, teacher: str, seed: int) -> Non
                 page.behaviour = make_behaviour(
                     teacher, welcome["env"], tuple(welcome["kinds"]), seed
                 )
+                if "preference" in welcome["kinds"] and welcome["env"] in POTENTIALS:
+                    page.answerer = PreferenceOracle(welcome["env"]).answer
             await page.wait_type("training_end", timeout=TRAINING_TIMEOUT_S)
             return
         except TimeoutError:

@@ -78,17 +78,10 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         twice = page.answer(query["id"], "left")
         never = page.answer(10_000, "right")
         await page.wait_for(lambda m: m.get("ref") == never)
-        answered = {first}
-        start = 0
-        while True:
-            message = await page.wait_for(
-                lambda m: m["type"] in ("query", "training_end"), timeout=120, start=start
-            )
-            start = page.messages.index(message) + 1
-            if message["type"] == "training_end":
-                break
-            if message is not query:  # run 2 numbers its queries from 0 again
-                answered.add(page.answer(message["id"], oracle.answer(page, message)))
+        # The later queries are answered as they come (as a pilot participant answers them).
+        page.answerer, page.answer_after = oracle.answer, 0.05
+        await page.wait_type("training_end", timeout=120)
+        answered = set(page.answers) - {twice, never}
         await page.close()
         return page, answered, first, twice, never
 
