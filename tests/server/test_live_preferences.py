@@ -38,7 +38,7 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         hyperparameters={},
         episodes_per_run=2,
         runs=2,
-        step_wait_ms=10,
+        step_wait_ms=5,
         preferences={"every": 1, "queries": 3, "clip_steps": 10, "selection": "random"},
     )
     add_study(live_server.db, "prefs", condition)
@@ -51,7 +51,7 @@ def test_a_page_answers_preference_queries_with_the_oracle_and_the_reward_model_
         welcome = await page.wait_type("welcome")
         assert "preference" in welcome["kinds"]
         query = await page.wait_type("query", timeout=60)
-        assert query["when"] == "between" and query["step_wait_ms"] == 10
+        assert query["when"] == "between" and query["step_wait_ms"] == 5
         for side in ("left", "right"):
             clip = query[side]
             # One frame per step the page was sent, and the frame after the last step.
@@ -136,7 +136,7 @@ def test_an_answer_in_a_condition_without_preferences_is_refused_and_coach_train
         interaction="feedback",
         hyperparameters={},
         episodes_per_run=2,
-        step_wait_ms=10,
+        step_wait_ms=5,
     )
     add_study(live_server.db, "coach", condition)
     token = join_training(live_server.url, "coach")
