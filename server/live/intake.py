@@ -24,16 +24,19 @@ from agents.refusal import Refusal
 from server.db.engine import StorageError
 from server.live.protocol import (
     Ack,
+    Answer,
     AnyBrowserMessage,
     ErrorMessage,
     Fatal,
     Finish,
+    Frames,
     Hello,
     InteractionMessage,
     Pong,
     Reset,
     Shown,
 )
+from server.live.queries import QueryDesk
 from server.live.recorder import Recorder
 from server.live.status import EpisodeState, SessionState
 from server.live.worker_api import Event, EventResult, Frame, Paint
@@ -59,6 +62,7 @@ class Intake:
         time_tolerance: float,
         command: Callable[[str], None],
         replan: Callable[[EpisodeState, Frame], Awaitable[None]],
+        queries: QueryDesk | None = None,
     ) -> None:
         self.state = state
         self.recorder = recorder
@@ -68,6 +72,8 @@ class Intake:
         """Hands a reset or a finish to the run loop."""
         self.replan = replan
         """Sends the current step again with the plan an event changed."""
+        self.queries = queries
+        """Takes the answers to preference queries."""
         self.seen: set[str] = set()
         """Event ids taken in this run (a replayed id is refused)."""
         self.in_flight: set[asyncio.Task[Any]] = set()
@@ -104,6 +110,14 @@ class Intake:
             self._shown(message, received, page)
         elif isinstance(message, Reset | Finish):
             self._control(message, received, page)
+        elif isinstance(message, Answer | Frames):
+            if self.queries is None:
+                text = "this session asks no preference queries"
+                page.refuse(ErrorMessage(code=Refusal.WRONG_KIND, message=text), received)
+            elif isinstance(message, Frames):
+                self.queries.resend(message, received, page)
+            else:
+                self.queries.receive(message, received, page, self.time_tolerance)
         elif isinstance(message, Hello):
             again = ErrorMessage(code=Refusal.BAD_MESSAGE, message="hello was sent already")
             page.refuse(again, received)

@@ -13,9 +13,20 @@ import struct
 from enum import StrEnum
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, FiniteFloat, TypeAdapter, ValidationError
+from pydantic import Field, TypeAdapter, ValidationError
 
 from agents.refusal import Refusal
+from server.live.query_messages import Answer, ClipRef, Frames, QueryClosed, QueryMessage
+from server.live.run_messages import Finish, Reset, Visibility
+from server.live.wire import (
+    BROWSER_TIME_MAX,
+    MAX_SAFE_INTEGER,
+    PRINTABLE,
+    BrowserTime,
+    EventId,
+    Seq,
+    _Message,
+)
 
 PROTOCOL_VERSION = 1
 
@@ -52,24 +63,19 @@ class Closing(StrEnum):
 ErrorCode = Refusal | Fatal | Closing
 """Every ``error.code`` the server sends."""
 
-MAX_SAFE_INTEGER = 2**53 - 1
-"""The largest integer a page's JavaScript holds exactly (``Number.MAX_SAFE_INTEGER``)."""
-BROWSER_TIME_MAX = 1e14
-"""Milliseconds since the epoch no browser clock reaches (the year 5138): larger times are
-refused, so clock arithmetic on them cannot overflow."""
-
-BrowserTime = Annotated[FiniteFloat, Field(ge=0, le=BROWSER_TIME_MAX)]
-"""Milliseconds since the Unix epoch on the browser's clock."""
-PRINTABLE = r"^[!-~]+$"
-"""Printable ASCII without spaces: what tokens and event ids are made of (never a NUL, which
-PostgreSQL refuses in text)."""
-EventId = Annotated[str, Field(min_length=1, max_length=64, pattern=PRINTABLE)]
-"""The browser's id of an interaction event, unique within a run."""
-Seq = Annotated[int, Field(ge=0, le=MAX_SAFE_INTEGER)]
-
-
-class _Message(BaseModel):
-    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+__all__ = [
+    "BROWSER_TIME_MAX",
+    "MAX_SAFE_INTEGER",
+    "PRINTABLE",
+    "Answer",
+    "BrowserTime",
+    "ClipRef",
+    "EventId",
+    "Frames",
+    "QueryClosed",
+    "QueryMessage",
+    "Seq",
+]
 
 
 # -- browser -> server ---------------------------------------------------------------------------
@@ -129,33 +135,12 @@ class Veto(_Message):
     frame: Seq | None = None
 
 
-class Reset(_Message):
-    """The participant resets the current episode."""
-
-    type: Literal["reset"]
-    t: BrowserTime
-
-
-class Finish(_Message):
-    """The participant finishes the training run (or, in the familiarization, has understood)."""
-
-    type: Literal["finish"]
-    t: BrowserTime
-
-
-class Visibility(_Message):
-    """The page was hidden (another tab, the window minimised) or shown again at ``t``; sent
-    where the welcome says ``pause_when_hidden``: the steps wait while the page is hidden."""
-
-    type: Literal["visibility"]
-    hidden: bool
-    t: BrowserTime
-
-
-AnyBrowserMessage = Hello | Pong | Shown | Feedback | Advice | Veto | Reset | Finish | Visibility
+AnyBrowserMessage = (
+    Hello | Pong | Shown | Feedback | Advice | Veto | Answer | Frames | Reset | Finish | Visibility
+)
 BrowserMessage = Annotated[AnyBrowserMessage, Field(discriminator="type")]
 InteractionMessage = Feedback | Advice | Veto
-EventMessage = Feedback | Advice | Veto | Reset | Finish | Visibility
+EventMessage = Feedback | Advice | Veto | Answer | Frames | Reset | Finish | Visibility
 """What a participant does (a key press, a click, a change of tab): counted against the event
 rate limit."""
 BROWSER_TYPES = (
@@ -165,6 +150,8 @@ BROWSER_TYPES = (
     "feedback",
     "advice",
     "veto",
+    "answer",
+    "frames",
     "reset",
     "finish",
     "visibility",
@@ -388,5 +375,15 @@ def decode_frame(data: bytes) -> tuple[dict[str, Any], bytes]:
 
 
 ServerMessage = (
-    Welcome | Ping | RunStart | Countdown | EpisodeEnd | RunEnd | TrainingEnd | Ack | ErrorMessage
+    Welcome
+    | Ping
+    | RunStart
+    | Countdown
+    | EpisodeEnd
+    | RunEnd
+    | TrainingEnd
+    | QueryMessage
+    | QueryClosed
+    | Ack
+    | ErrorMessage
 )

@@ -151,6 +151,17 @@ class SimulatedPage:
         self.answered: dict[str, float] = {}
         """True seconds at which each event's ack or refusal reached the page, by event id."""
         self.on_screen: Paint | None = None
+        self.headers: dict[int, dict[str, Any]] = {}
+        """Every frame's header by sequence number (a page keeps the frames for its clips)."""
+        self.answerer: Callable[[SimulatedPage, dict[str, Any]], str] | None = None
+        """Answers each preference query as it arrives (after ``answer_after`` seconds)."""
+        self.answer_after = 1.0
+        self.answers: dict[str, dict[str, Any]] = {}
+        """Every answer the page sent, by its event id."""
+        self.clip_frames: dict[int, list[int]] = {}
+        """The frames each query's clips were sent again with (``frames``), by query id."""
+        self.queries_shown: dict[int, float] = {}
+        """Browser seconds at which each preference query arrived, by its id."""
         self._ids = itertools.count(1)
         self._origin = time.time()
         self._mono = time.monotonic()
@@ -255,6 +266,12 @@ class SimulatedPage:
         if message.get("type") == "ping":
             self.send({"type": "pong", "id": message["id"], "t": self.browser_time() * 1000.0})
             return
+        if message.get("type") == "query":
+            self.queries_shown[message["id"]] = self.browser_time()
+            if self.answerer is not None:
+                answer = self.answerer(self, message)
+                loop = asyncio.get_running_loop()
+                loop.call_later(self.answer_after, lambda: self.answer(message["id"], answer))
         self.messages.append(message)
         ref = message.get("id") if message.get("type") == "ack" else message.get("ref")
         if isinstance(ref, str):
@@ -263,7 +280,12 @@ class SimulatedPage:
 
     def _frame(self, data: bytes) -> None:
         header, _png = decode_frame(data)
+        if header.get("type") == "clip_frame":  # a clip's frame sent again: kept, not painted
+            self.clip_frames.setdefault(int(header["query"]), []).append(int(header["seq"]))
+            self._changed.set()
+            return
         self.frames_received += 1
+        self.headers[int(header["seq"])] = header
         self._unpainted = header  # a newer frame replaces one not painted yet
         if self._paint_at is None:
             refresh = self.network.refresh
@@ -323,6 +345,16 @@ class SimulatedPage:
         self.presses.append(press)
         self.send(message)
         return press
+
+    def answer(self, query: int, answer: str) -> str:
+        """Answer preference query ``query`` now; returns the event's id."""
+        t = self.browser_time()
+        event_id = f"e{next(self._ids)}-{self.rng.getrandbits(32):08x}"
+        shown = self.queries_shown.get(query, t)
+        message = {"type": "answer", "id": event_id, "query": query, "answer": answer}
+        self.answers[event_id] = message
+        self.send({**message, "t": t * 1000.0, "shown": shown * 1000.0})
+        return event_id
 
     async def wait_for(
         self, predicate: Callable[[dict[str, Any]], bool], timeout: float = 30.0, start: int = 0

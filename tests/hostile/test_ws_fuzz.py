@@ -26,8 +26,10 @@ from server.live.protocol import (
     BROWSER_TYPES,
     MAX_SAFE_INTEGER,
     Advice,
+    Answer,
     Feedback,
     Finish,
+    Frames,
     Hello,
     Pong,
     ProtocolError,
@@ -48,6 +50,8 @@ MODELS = {
     "feedback": Feedback,
     "advice": Advice,
     "veto": Veto,
+    "answer": Answer,
+    "frames": Frames,
     "reset": Reset,
     "finish": Finish,
     "visibility": Visibility,
@@ -59,6 +63,8 @@ FIELDS = {
     "feedback": {"id": "text", "value": "value", "t": "time", "frame": "seq?"},
     "advice": {"id": "text", "action": "seq", "t": "time", "frame": "seq?"},
     "veto": {"id": "text", "t": "time", "frame": "seq?"},
+    "answer": {"id": "text", "query": "seq", "answer": "choice", "t": "time", "shown": "time"},
+    "frames": {"query": "seq"},
     "reset": {"t": "time"},
     "finish": {"t": "time"},
     "visibility": {"hidden": "bool", "t": "time"},
@@ -86,6 +92,8 @@ def valid(kind: str, n: int) -> dict[str, Any]:
         "feedback": {"id": f"fz-{n}", "value": 1, "t": t, "frame": None},
         "advice": {"id": f"fz-{n}", "action": 0, "t": t, "frame": None},
         "veto": {"id": f"fz-{n}", "t": t, "frame": None},
+        "answer": {"id": f"fz-{n}", "query": 0, "answer": "left", "t": t, "shown": t},
+        "frames": {"query": 0},
         "reset": {"t": t},
         "finish": {"t": t},
         "visibility": {"hidden": False, "t": t},
@@ -111,6 +119,12 @@ WRONG = {
     | st.integers().filter(lambda v: v not in (1, -1))
     | st.floats().filter(lambda v: v not in (1.0, -1.0))
     | st.text(max_size=8)
+    | _containers,
+    "choice": st.none()
+    | st.booleans()
+    | st.integers()
+    | st.floats()
+    | st.text(max_size=8).filter(lambda v: v not in ("left", "right", "equal", "cant_tell"))
     | _containers,
 }
 """Values of a JSON type each field never takes (strict: no "1" for 1, no 1.0 for a seq)."""
