@@ -4,12 +4,20 @@ Advice and TAMER within participants, in random order per participant; each with
 familiarization episode and three training runs of seven episodes; the participant may reset
 an episode and finish a run early; five seconds of countdown between episodes. Both learn with
 the Mountain Car RBF features of the simulations at a learning rate of 0.05; TAMER credits
-feedback uniformly over reaction times from 0.2 s to 0.9 s.
+feedback uniformly over reaction times from 0.2 s to 0.9 s. Participants read the title and
+description of the study's template (``templates/mountain-car-2.toml``), never the conditions.
 """
 
 from __future__ import annotations
 
+import tomllib
+from pathlib import Path
+
 from server.studies.spec import ConditionSpec, StudySpec
+
+_TEMPLATE = tomllib.loads(
+    (Path(__file__).parent / "templates" / "mountain-car-2.toml").read_text(encoding="utf-8")
+)
 
 _PACE = {
     "episodes_per_run": 7,
@@ -24,10 +32,8 @@ _PACE = {
 DEMO_STUDY = StudySpec(
     slug="mountain-car-2",
     name="Mountain Car (2): advice or feedback",
-    description=(
-        "Teach a car to reach the flag, once by advising actions and once by judging them "
-        "(thesis 5.3.2)."
-    ),
+    title=_TEMPLATE["title"],
+    description=_TEMPLATE["description"],
     condition_order="random",
     conditions=[
         ConditionSpec(

@@ -54,10 +54,16 @@ def test_an_empty_database_gets_the_demo_study(app):
         "min_react": 0.2,
         "max_react": 0.9,
     }
-    page = call(app, "GET", "/s/mountain-car-2")
-    # The participant's page: the neutral title, not the researcher's name of the study.
-    assert page.status_code == 200 and "A study on teaching a computer" in page.text
-    assert "Mountain Car (2)" not in page.text
+    # The participant's page in either language: the template's title and description for
+    # participants, not the researcher's name of the study nor the conditions.
+    for lang, title, description in (
+        ("en", "Teaching a car to drive up a hill", "You will watch a small car that learns"),
+        ("de", "Einem Auto beibringen, einen Berg hinaufzufahren", "Sie sehen einem kleinen Auto"),
+    ):
+        page = call(app, "GET", "/s/mountain-car-2", headers={"Accept-Language": lang})
+        assert page.status_code == 200 and title in page.text and description in page.text
+        assert "Mountain Car (2)" not in page.text and "A study on teaching" not in page.text
+        assert "Advice" not in page.text and "TAMER" not in page.text
     assert call(app, "GET", "/s/no-such-study").status_code == 404
     assert call(app, "GET", "/api/health").json()["status"] == "ok"
 
