@@ -65,9 +65,8 @@ def check_page(
     if participant.screened_out is not None or (record is not None and record.state == "failed"):
         return view.render(
             "check_failed.html",
-            **screen_out_page(study, participant),
+            **screen_out_page(study, participant, common),
             reasons=failure_texts(view, record),
-            **common,
         )
     first = min(study.conditions, key=lambda c: c.position)
     info = study_info(condition_env(first))

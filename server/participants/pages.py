@@ -481,7 +481,7 @@ def render_page(
     if page.kind == "check":  # its screen-out says what the check measured
         return check_page(view, study, participant, token, common)
     if participant.screened_out is not None:
-        return view.render("screened_out.html", **screen_out_page(study, participant), **common)
+        return view.render("screened_out.html", **screen_out_page(study, participant, common))
     if page.kind == "consent" and code_due:
         return view.render("code.html", code=participant.code, **common)
     if page.kind == "consent":

@@ -95,9 +95,14 @@ def screen_out_target(study: Study, participant: Participant) -> str | None:
     return fill_placeholders(study.screen_out_url, participant, study)
 
 
-def screen_out_page(study: Study, participant: Participant) -> dict[str, Any]:
-    """What the screen-out page shows: the code and the redirect."""
+def screen_out_page(
+    study: Study, participant: Participant, common: dict[str, Any]
+) -> dict[str, Any]:
+    """What the screen-out page shows: the code and the redirect, in the ``common`` context of
+    every page but without the count of steps (the participant has left the study's steps)."""
     return {
+        **common,
+        "progress": None,
         "screen_out_code": study.screen_out_code,
         "redirect": screen_out_target(study, participant),
         "reason": participant.screened_out,

@@ -147,6 +147,8 @@ def test_the_html_form_screens_out_and_shows_the_screen_out_page(app, browsers) 
     assert 'data-reason="attention_check"' in page.text
     assert 'data-testid="screen-out-code">ATTN<' in page.text
     assert html.unescape(page.text).count(t("en", "screen_out.title")) >= 1
+    # Screened out, the participant has left the study's steps: the header counts none.
+    assert 'data-testid="progress"' not in page.text
 
 
 def test_without_screen_out_a_failed_check_is_only_recorded(app) -> None:

@@ -170,4 +170,8 @@ def test_a_check_that_fails_screens_the_participant_out_with_the_figures_in_germ
     assert t(lang, "check.failed_refresh", value=f"{refresh:.0f}", limit="1000") in shown
     main = page.inner_text("main")
     assert t(lang, "screen_out.code") in main and "NOFIT7" in main
+    # The participant has left the study's steps: the header names the study, not a step.
+    assert page.get_by_test_id("study-title").is_visible()
+    assert page.get_by_test_id("progress").count() == 0
+    assert "Schritt" not in page.inner_text("header")
     page.context.close()
