@@ -39,6 +39,11 @@ ON_TOP = """([testid, x, y]) => {
   const found = document.elementFromPoint(x, y);
   return found !== null && found.closest(`[data-testid="${testid}"]`) !== null;
 }"""
+REAL_VISIBILITY = """() => {
+  delete document.hidden;
+  delete document.visibilityState;
+}"""
+"""Chromium's own visibility again, where SET_HIDDEN told the page."""
 CONNECT_HIDDEN = """
 Object.defineProperty(document, "hidden", { value: true, configurable: true });
 window.paints = 0;
@@ -143,9 +148,15 @@ def test_every_attention_signal_of_the_page_is_stored_and_hiding_it_pauses_the_e
     ask.wait_for()
     assert t("en", "training.attention.fullscreen") in ask.inner_text()
     go = ask.get_by_role("button", name=t("en", "training.attention.fullscreen_button"))
-    skip = ask.get_by_role("button", name=t("en", "training.attention.fullscreen_skip"))
+    skip_label = t("en", "training.attention.fullscreen_skip")
+    skip = ask.get_by_role("button", name=skip_label)
     assert go.is_visible() and skip.is_visible()
     flow.shot("fullscreen-ask")
+    # The dialog holds the training: no countdown runs and no episode starts behind it (the
+    # countdown is 0.1 s; the page has not even connected).
+    time.sleep(1.0)
+    assert running_episode(db) is None, "an episode started behind the fullscreen dialog"
+    assert page.get_by_test_id("hud-run").inner_text() == ""
     # A dialog over the training in the middle of the window: what is under it keeps its place.
     box = ask.bounding_box()
     middle = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
@@ -179,7 +190,10 @@ def test_every_attention_signal_of_the_page_is_stored_and_hiding_it_pauses_the_e
     idle_start = stored(db, "idle_start")[-1]
     page.mouse.move(200, 200)
     page.mouse.move(220, 210)
-    idle_end = stored(db, "idle_end")[-1]
+    idle_end = poll(
+        "the end of the idle span",
+        lambda: next((e for e in events(db) if e.kind == "idle_end" and e.id > idle_start.id), 0),
+    )
     assert idle_end.t_browser - idle_start.t_browser >= IDLE_S
     assert idle_start.episode_id == idle_end.episode_id == running.id
 
@@ -221,16 +235,36 @@ def test_every_attention_signal_of_the_page_is_stored_and_hiding_it_pauses_the_e
     assert shown["events"] == sum(e.episode_id is not None for e in everything)
 
     # A page that comes back hidden (a reload in a background tab) says so at once: the episode
-    # waits for it to be shown.
+    # waits for it to be shown. The page that unloads says nothing of being hidden (Chromium
+    # fires visibilitychange after pagehide): its socket closing is the pause.
+    page.evaluate(REAL_VISIBILITY)  # the unloading page is hidden as Chromium says
     page.add_init_script(CONNECT_HIDDEN)
     page.reload()
+    # Not fullscreen any more: the dialog asks again and holds the training until answered.
+    page.get_by_test_id("fullscreen-ask").get_by_role("button", name=skip_label).click()
     page.get_by_test_id("hud-run").filter(has_text="Run 1").wait_for()
     time.sleep(HIDDEN_S)
     assert page.evaluate("() => window.paints") == 0, "frames came to a hidden page"
     page.evaluate(SET_HIDDEN, False)
     poll("frames once shown", lambda: page.evaluate("() => window.paints") > 3)
-    pauses = [e for e in stored(db, "pause", "resume") if e.kind in ("pause", "resume")]
-    assert [e.kind for e in pauses][-2:] == ["pause", "resume"]
-    assert pauses[-1].t_server - pauses[-2].t_server >= HIDDEN_S - 0.05
+
+    def came_back(found: list[AttentionEvent]) -> bool:
+        """The pause of the page that came back hidden is stored, to its end."""
+        return [e.kind for e in found[-2:]] == ["pause", "resume"] and (
+            found[-1].t_server - found[-2].t_server >= HIDDEN_S - 0.05
+        )
+
+    pauses = poll(
+        "the pause of the page that came back",
+        lambda: (
+            (found := [e for e in events(db) if e.kind in ("pause", "resume")])
+            and came_back(found)
+            and found
+        ),
+    )
+    # One pause before the reload and one of the page that came back hidden: none of the reload.
+    assert [e.kind for e in pauses] == ["pause", "resume"] * 2
+    shown_or_not = [e.kind for e in events(db) if e.kind in ("hidden", "visible")]
+    assert shown_or_not == ["hidden", "visible", "visible"]
     assert episode(db, running.id).outcome is None  # the same episode, still running
     context.close()

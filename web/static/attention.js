@@ -2,19 +2,30 @@
 // page is hidden or shown, loses or regains focus, leaves or enters fullscreen, and spans
 // without any input longer than the server's idle limit, each with the browser time of its
 // event, posted to /api/participant/attention (not the live socket: a hidden page's socket may
-// be gone). Where the study asks for it, the page offers fullscreen before training.
+// be gone). Where the study asks for it, the page offers fullscreen before training, and the
+// training waits for the answer: the page connects (and the countdown runs) only after it.
 
 const ENDPOINT = "/api/participant/attention";
 const INPUTS = ["keydown", "pointerdown", "pointermove", "wheel", "touchstart"];
 const RETRY_MS = 2000;
 const BATCH = 100;
 
+let leaving = false;
+window.addEventListener("pagehide", () => { leaving = true; });
+window.addEventListener("pageshow", () => { leaving = false; });
+
+/** True while the page is unloading (after ``pagehide``): Chromium then says it is hidden too,
+ * which is the page going away (the server sees its socket close), not a hidden page. */
+export const unloading = () => leaving;
+
 /** Browser time of an event (or now), ms since the epoch, as the live protocol stamps inputs. */
 function browserTime(event) {
   return performance.timeOrigin + (event ? event.timeStamp : performance.now());
 }
 
-/** Watch the page for attention events and report them for the participant of ``root``. */
+/** Watch the page for attention events and report them for the participant of ``root``;
+ * resolves once the training may start (where the study asks for fullscreen: once the
+ * participant went fullscreen or declined). */
 export function watchAttention(root, messages) {
   const headers = {
     "Content-Type": "application/json",
@@ -46,8 +57,9 @@ export function watchAttention(root, messages) {
     flush();
   }
 
-  document.addEventListener("visibilitychange", (e) =>
-    report(document.hidden ? "hidden" : "visible", browserTime(e)));
+  document.addEventListener("visibilitychange", (e) => {
+    if (!unloading()) report(document.hidden ? "hidden" : "visible", browserTime(e));
+  });
   window.addEventListener("blur", (e) => report("blur", browserTime(e)));
   window.addEventListener("focus", (e) => report("focus", browserTime(e)));
   document.addEventListener("fullscreenchange", (e) =>
@@ -73,18 +85,22 @@ export function watchAttention(root, messages) {
     }
   }, 1000);
 
-  fetch(ENDPOINT, { headers })
+  return fetch(ENDPOINT, { headers })
     .then((response) => (response.ok ? response.json() : null))
     .then((settings) => {
-      if (!settings) return;
+      if (!settings) return undefined;
       idleMs = settings.idle_s * 1000;
-      if (settings.fullscreen && !document.fullscreenElement) askFullscreen(root, messages);
+      if (settings.fullscreen && !document.fullscreenElement) return askFullscreen(root, messages);
+      return undefined;
     })
-    .catch(() => {});
+    .catch(() => {}); // without the settings the training starts as in a study without them
 }
 
-/** A dialog over the training asking to go fullscreen (a browser needs the click for it). */
+/** A dialog over the training asking to go fullscreen (a browser needs the click for it);
+ * resolves when the participant answered it. */
 function askFullscreen(root, messages) {
+  let answered;
+  const answer = new Promise((resolve) => { answered = resolve; });
   const ask = document.createElement("div");
   ask.className = "notice fullscreen-ask";
   ask.dataset.testid = "fullscreen-ask";
@@ -98,15 +114,21 @@ function askFullscreen(root, messages) {
   go.className = "button primary";
   go.textContent = messages["training.attention.fullscreen_button"] ?? "";
   go.addEventListener("click", () => {
-    document.documentElement.requestFullscreen?.().catch(() => {});
+    // The training starts once the window is fullscreen (or the browser refused it).
+    const going = document.documentElement.requestFullscreen?.() ?? Promise.resolve();
+    going.catch(() => {}).finally(answered);
     ask.remove();
   });
   const skip = document.createElement("button");
   skip.type = "button";
   skip.className = "button";
   skip.textContent = messages["training.attention.fullscreen_skip"] ?? "";
-  skip.addEventListener("click", () => ask.remove());
+  skip.addEventListener("click", () => {
+    ask.remove();
+    answered();
+  });
   ask.append(text, go, skip);
   root.prepend(ask);
   go.focus({ preventScroll: true });
+  return answer;
 }

@@ -671,20 +671,21 @@ function hideMessage() {
   $("message").dataset.after = "";
 }
 
+// -- Attention and engagement: hidden, focus, fullscreen, idle (web/static/attention.js) -------
+import { unloading, watchAttention } from "./attention.js";
+
 window.addEventListener("keydown", onKey);
 banner(t("training.connecting"));
-connect();
-
-// -- Attention and engagement: hidden, focus, fullscreen, idle (web/static/attention.js) -------
-import { watchAttention } from "./attention.js";
-
-watchAttention(root, M);
+// The page connects once the attention watch says the training may start: where the study asks
+// for fullscreen, its dialog holds the first countdown until the participant answered it.
+watchAttention(root, M).then(connect);
 
 // Where the study pauses the episode while the page is hidden, the page says when it is hidden
-// and shown again; the steps wait meanwhile (docs/protocol.md, "visibility").
+// and shown again; the steps wait meanwhile (docs/protocol.md, "visibility"). A page that is
+// unloading (a reload, leaving the page) says nothing: its socket closes, which pauses the steps.
 function sendVisibility(t) {
   send({ type: "visibility", hidden: document.hidden, t });
 }
 document.addEventListener("visibilitychange", (e) => {
-  if (state.welcome?.pause_when_hidden) sendVisibility(eventTime(e));
+  if (state.welcome?.pause_when_hidden && !unloading()) sendVisibility(eventTime(e));
 });
