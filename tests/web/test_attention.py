@@ -1,9 +1,10 @@
 """The training page's attention signals in real Chromium, in one page session of a study that
-asks for fullscreen and pauses while the page is hidden: the fullscreen notice over the training
-and going fullscreen and leaving it; losing and regaining focus to another tab; an idle span
-without input; and hiding the page, which pauses the episode until it is shown again. Each is
-stored with browser and server times and credited to its episode, whose hidden, idle and paused
-seconds are the spans between them; the results show them per participant."""
+asks for fullscreen and pauses while the page is hidden: the fullscreen notice over the training,
+which holds it until answered, and going fullscreen and leaving it; losing and regaining focus to
+another tab; an idle span without input; and hiding the page, which pauses the episode until it
+is shown again. Each is stored with browser and server times and credited to its episode, whose
+hidden, idle and paused seconds are the spans between them; the results show them per
+participant. A reload stores no pause of the unloading page: its closing socket is the pause."""
 
 from __future__ import annotations
 
