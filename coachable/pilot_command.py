@@ -62,7 +62,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the pilot (or delete the pilots); print what happened."""
-    from server.pilot.service import pilot_study, set_pilot_speed
+    from server.pilot.service import check_pilotable, pilot_study, set_pilot_speed
 
     settings = settings_from(args)
     with study_database(settings) as db:
@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
             return delete(db, settings, args.study)
         if args.participants < 1:
             raise ValueError(f"--participants: need at least one, got {args.participants}")
+        db.call(check_pilotable, args.study)  # every condition has a simulated teacher
         db.call(set_pilot_speed, args.study, args.speed)
         if args.url is not None:
             progress = pilot(db, args.url.rstrip("/"), args)

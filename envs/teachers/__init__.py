@@ -17,19 +17,21 @@ ORACLES: dict[str, str] = {
 """Environment name -> the oracle that teaches it."""
 
 
-def make_oracle(env: str, actions: Sequence[Sequence[float]] | None = None) -> Oracle:
+def make_oracle(
+    env: str, actions: Sequence[Sequence[float]] | None = None, field: str = "teacher.oracle"
+) -> Oracle:
     """The oracle called ``env``: a built-in env's own, or a policy oracle
     (``envs.teachers.policy_oracle``: ``"module:callable"`` or a model file), whose actions
-    ``actions`` maps onto a discretised env's when given."""
+    ``actions`` maps onto a discretised env's when given; errors name ``field``."""
     if env in ORACLES and actions is None:
         module, cls = ORACLES[env].split(":")
         return getattr(importlib.import_module(module), cls)()
     if env in ORACLES or ":" in env or env.endswith(".zip"):
         from envs.teachers.policy_oracle import policy_oracle
 
-        return policy_oracle(env, actions)
+        return policy_oracle(env, actions, field)
     raise ValueError(
-        f"no oracle for environment {env!r}; known: {', '.join(ORACLES)}; for another env "
+        f"{field}: no oracle for environment {env!r}; known: {', '.join(ORACLES)}; for another env "
         "name a policy as 'module:callable' or a model file (.zip)"
     )
 

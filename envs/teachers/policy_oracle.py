@@ -44,11 +44,13 @@ class PolicyOracle:
         actions: Sequence[Sequence[float]] | None = None,
         default_probability: float = DEFAULT_PROBABILITY,
         source: str = "policy",
+        field: str = "teacher.oracle",
     ) -> None:
         self.policy = policy
         self.actions = None if actions is None else np.asarray(actions, dtype=np.float64)
         self.default_probability = default_probability
         self.source = source
+        self.field = field
 
     def advice(self, env: Any, state: Any) -> int:
         """The env's action the policy takes (or the one nearest to the point it names)."""
@@ -58,30 +60,31 @@ class PolicyOracle:
             index = int(np.asarray(answer).reshape(-1)[0])
             if not 0 <= index < len(self.actions):
                 raise ValueError(
-                    f"{self.source} answered action {index}, but teacher.oracle_actions maps "
+                    f"{self.source} answered action {index}, but {self.field}_actions maps "
                     f"only {len(self.actions)} actions"
                 )
-            return _nearest(values, self.actions[index], self.source)
+            return _nearest(values, self.actions[index], self.source, self.field)
         answer = np.asarray(answer)
         if np.issubdtype(answer.dtype, np.integer) or answer.dtype == bool:
             return int(answer.reshape(-1)[0])
-        return _nearest(values, answer.astype(np.float64).reshape(-1), self.source)
+        return _nearest(values, answer.astype(np.float64).reshape(-1), self.source, self.field)
 
     def feedback(self, env: Any, state: Any, action: int) -> int:
         """+1 if ``action`` is the advised one, else -1."""
         return 1 if int(action) == self.advice(env, state) else -1
 
 
-def _nearest(values: Any, point: np.ndarray, source: str) -> int:
+def _nearest(values: Any, point: np.ndarray, source: str, field: str) -> int:
     if values is None:
         raise ValueError(
-            f"{source} names continuous actions, but the env's actions are discrete; "
-            "remove teacher.oracle_actions or discretise the env"
+            f"{field}: {source} names continuous actions, but the env's actions are discrete; "
+            f"remove {field}_actions or discretise the env"
         )
     grid = np.asarray(values, dtype=np.float64)
     if grid.shape[1] != point.size:
         raise ValueError(
-            f"{source} names {point.size}-dimensional actions; the env's have {grid.shape[1]}"
+            f"{field}: {source} names {point.size}-dimensional actions; "
+            f"the env's have {grid.shape[1]}"
         )
     return int(np.argmin(((grid - point) ** 2).sum(axis=1)))
 
@@ -111,8 +114,9 @@ def policy_oracle(
             actions,
             oracle.default_probability,
             source,
+            field,
         )
-    return PolicyOracle(policy, actions, source=source)
+    return PolicyOracle(policy, actions, source=source, field=field)
 
 
 def _callable(source: str, field: str) -> Callable[[Any], Any]:

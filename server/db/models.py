@@ -161,6 +161,11 @@ class Condition(Base):
     """The study file's ``env_kwargs`` (``gymnasium.make`` keywords); None: none."""
     env_study: Mapped[dict[str, Any] | None] = mapped_column(nullable=True, default=None)
     """The study file's ``[conditions.env_study]`` table; None: the env's defaults."""
+    oracle: Mapped[str | None] = mapped_column(String(1000), nullable=True, default=None)
+    """Who teaches the condition's simulated participants (``"module:callable"``, a model file,
+    one of the four env names); None: the env's own oracle."""
+    oracle_actions: Mapped[list[Any] | None] = mapped_column(nullable=True, default=None)
+    """The continuous action each of the oracle's actions stands for; None: its own actions."""
     algorithm: Mapped[str] = mapped_column(String(40))
     hyperparameters: Mapped[dict[str, Any]] = mapped_column(default=dict)
     """Overrides of the algorithm's defaults on the env (``agents.registry.resolve_config``)."""

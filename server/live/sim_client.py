@@ -88,21 +88,24 @@ class Behaviour(Protocol):
 
 class OracleBehaviour:
     """The thesis's oracle as a participant: on a painted frame, with probability p, press the
-    oracle's feedback on the planned action or its advice, ``reaction`` seconds later."""
+    oracle's feedback on the planned action or its advice, ``reaction`` seconds later. ``env``
+    is the condition's env (a name or an ``EnvSpec``); ``oracle``, if given, teaches it
+    instead of the env's own."""
 
     def __init__(
         self,
-        env: str,
+        env: Any,
         kinds: tuple[str, ...],
         probability: float,
         reaction: tuple[float, float] = (0.0, 0.0),
         seed: int = 0,
+        oracle: Any = None,
     ) -> None:
         from envs import make_env
         from envs.teachers import make_oracle
 
-        self.env = make_env(env)
-        self.oracle = make_oracle(env)
+        self.env = make_env(env)  # a name, an id or an EnvSpec
+        self.oracle = make_oracle(env) if oracle is None else oracle
         self.kinds = kinds
         self.probability = probability
         self.reaction = reaction

@@ -16,6 +16,7 @@ from server.live.presence import internal_address
 from server.pilot.runner import PilotProgress, PilotTarget, run_pilot
 from server.pilot.service import (
     MAX_SPEED,
+    check_pilotable,
     delete_pilots,
     pilot_counts,
     pilot_ids,
@@ -83,6 +84,10 @@ async def start_pilot(
     if teacher not in TEACHERS:
         raise HTTPException(422, f"teacher: one of {', '.join(TEACHERS)}")
     await _counts(db, slug)
+    try:
+        await db.run(check_pilotable, slug)
+    except ValueError as err:
+        raise HTTPException(422, str(err)) from None
     pilots = pilots_of(request.app)
     if slug in pilots and not pilots[slug][0].done:
         raise HTTPException(409, "a pilot of this study is running; wait for it to end")

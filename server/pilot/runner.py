@@ -22,7 +22,7 @@ import httpx
 from server.live.sim_client import Network, Paint, SimulatedPage
 from server.participants.check_client import check_url, take_check
 from server.pilot.answers import plausible_answers
-from server.pilot.service import form_of_page, mark_pilot
+from server.pilot.service import form_of_page, mark_pilot, training_teaching
 from server.pilot.teachers import make_behaviour
 
 log = logging.getLogger(__name__)
@@ -115,9 +115,10 @@ async def train(target: PilotTarget, token: str, teacher: str, seed: int) -> Non
         try:
             if page.behaviour is None:
                 welcome = await page.wait_type("welcome")
-                page.behaviour = make_behaviour(
-                    teacher, welcome["env"], tuple(welcome["kinds"]), seed
-                )
+                # The env as the server makes it (env_kwargs and env_study included) and the
+                # condition's oracle come from its row; the welcome only names the env.
+                teaching = await target.run(training_teaching, token)
+                page.behaviour = make_behaviour(teacher, teaching, tuple(welcome["kinds"]), seed)
             await page.wait_type("training_end", timeout=TRAINING_TIMEOUT_S)
             return
         except TimeoutError:

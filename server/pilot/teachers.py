@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from typing import Any
 
-from envs import make_env
+from envs import EnvSpec, make_env
 from envs.teachers import make_oracle
 from envs.teachers.base import StepView
 from envs.teachers.oracle_teacher import base_probability, make_teacher
 from server.live.sim_client import Behaviour, OracleBehaviour, Paint, SimulatedPage
+from server.pilot.service import PilotTeaching
 
 TEACHERS = ("oracle", "human-like")
 ORACLE_REACTION = (0.3, 0.8)
@@ -24,7 +25,7 @@ class TeacherBehaviour:
     """A ``Teacher`` (``react(env, StepView)``) driving a page: each new step painted is shown
     to it once, and each interaction it makes is pressed at its own time after the paint."""
 
-    def __init__(self, teacher: Any, env: str, seed: int) -> None:
+    def __init__(self, teacher: Any, env: EnvSpec, seed: int) -> None:
         self.teacher = teacher
         self.env = make_env(env)
         self.seed = seed
@@ -61,9 +62,13 @@ class TeacherBehaviour:
         return presses
 
 
-def make_behaviour(teacher: str, env: str, kinds: tuple[str, ...], seed: int) -> Behaviour:
-    """The behaviour of simulated teacher ``teacher`` (one of ``TEACHERS``) giving ``kinds``."""
-    oracle = make_oracle(env)
+def make_behaviour(
+    teacher: str, teaching: PilotTeaching, kinds: tuple[str, ...], seed: int
+) -> Behaviour:
+    """The behaviour of simulated teacher ``teacher`` (one of ``TEACHERS``) giving ``kinds`` in
+    the condition ``teaching`` describes: its env as the server makes it, its oracle."""
+    env = teaching.env
+    oracle = make_oracle(teaching.oracle, teaching.oracle_actions, field="oracle")
     kinds = tuple(k for k in kinds if k in ("feedback", "advice"))
     if teacher not in TEACHERS:
         raise ValueError(f"teacher: unknown teacher {teacher!r}; known: {', '.join(TEACHERS)}")
@@ -71,7 +76,7 @@ def make_behaviour(teacher: str, env: str, kinds: tuple[str, ...], seed: int) ->
         return Watching()
     if teacher == "oracle":
         probability = base_probability(oracle, None)
-        return OracleBehaviour(env, kinds, probability, ORACLE_REACTION, seed=seed)
+        return OracleBehaviour(env, kinds, probability, ORACLE_REACTION, seed=seed, oracle=oracle)
     return TeacherBehaviour(make_teacher(oracle, kinds, human={}, seed=seed), env, seed)
 
 

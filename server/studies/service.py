@@ -87,6 +87,16 @@ def condition_env(condition: Condition) -> EnvSpec:
     return resolve_env(condition.env, condition.env_kwargs or {}, condition.env_study or {})
 
 
+def condition_oracle(condition: Condition) -> tuple[str, list[list[float]] | None] | None:
+    """Who teaches a condition's simulated participants: the oracle its study file names (with
+    its ``oracle_actions``), else the env's own; None when the env has none."""
+    from envs.teachers import ORACLES
+
+    if condition.oracle is not None:
+        return condition.oracle, condition.oracle_actions
+    return (condition.env, None) if condition.env in ORACLES else None
+
+
 def condition_veto(condition: Condition) -> bool:
     """Whether a participant may veto steps in ``condition``: as its study file says, else as
     its env does."""
@@ -107,6 +117,8 @@ def describe_condition(condition: Condition) -> dict[str, Any]:
         "env": condition.env,
         "env_kwargs": condition.env_kwargs or {},
         "env_study": condition.env_study or {},
+        "oracle": condition.oracle,
+        "oracle_actions": condition.oracle_actions,
         "algorithm": condition.algorithm,
         "hyperparameters": condition.hyperparameters,
         "interaction": condition.interaction,

@@ -51,6 +51,15 @@ class ConditionSpec(BaseModel):
     """What the page and the teacher need that gymnasium does not say
     (``[conditions.env_study]``: labels, keys, pace, success, discretisation;
     docs/environments.md lists every field)."""
+    oracle: Annotated[str, Field(min_length=1, max_length=1000)] | None = None
+    """Who teaches the condition's simulated participants (``coachable pilot``): a policy as
+    ``"module:callable"`` (``"envs.teachers.cartpole_policy:balance"``), a model file (``.zip``:
+    a Coachable checkpoint or a stable-baselines3 model) or one of the four env names, whose
+    oracle then teaches this env; None: the env's own oracle (the four have one)."""
+    oracle_actions: list[list[float]] | None = None
+    """The continuous action each of the oracle's actions stands for, when they are not the
+    env's own: the Mountain Car oracle's left, none, right on a discretised throttle as
+    ``[[-1.0], [0.0], [1.0]]``; its advice is the env's action nearest to that point."""
     algorithm: str
     hyperparameters: dict[str, Any] = Field(default_factory=dict)
     """Overrides of the algorithm's defaults on the env, e.g. ``{"a": {"alpha": 0.05}}``."""
@@ -96,6 +105,7 @@ class ConditionSpec(BaseModel):
                     f"interaction: {self.algorithm} does not learn from {kind}; "
                     f"it learns from {', '.join(learns) or 'no interaction'}"
                 )
+        _check_oracle(self.oracle, self.oracle_actions, env)
         for path, value in _numbers(self.hyperparameters, "hyperparameters"):
             if not math.isfinite(value):
                 raise ValueError(f"{path}: must be a finite number, got {value}")
@@ -120,6 +130,30 @@ class ConditionSpec(BaseModel):
         if data["interaction_limit"] == "env":
             data["interaction_limit"] = info.interaction_limit
         return data
+
+
+def _check_oracle(oracle: str | None, actions: list[list[float]] | None, env: EnvSpec) -> None:
+    """The condition's oracle builds and answers on a start state; errors name the field."""
+    if oracle is None:
+        if actions is not None:
+            raise ValueError(
+                "oracle_actions: maps an oracle's actions onto the env's, but the condition "
+                "names no oracle; add oracle = ... or remove oracle_actions"
+            )
+        return
+    from envs.teachers import make_oracle
+
+    made = env.make(render_mode=None)
+    try:
+        # One answer on a start state: an oracle whose actions do not fit the env fails now.
+        make_oracle(oracle, actions, field="oracle").advice(made, made.reset(seed=0)[0])
+    except (TypeError, ValueError) as err:
+        message = str(err)
+        raise ValueError(
+            message if message.startswith("oracle") else f"oracle: {message}"
+        ) from None
+    finally:
+        made.close()
 
 
 UrlParameter = Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_]{0,39}$")]
