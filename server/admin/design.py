@@ -127,6 +127,8 @@ def spec_of_study(study: Study) -> StudySpec:
                 "env": c.env,
                 "env_kwargs": c.env_kwargs or {},
                 "env_study": c.env_study or {},
+                "oracle": c.oracle,
+                "oracle_actions": c.oracle_actions,
                 "algorithm": c.algorithm,
                 "hyperparameters": c.hyperparameters,
                 "interaction": c.interaction,

@@ -117,8 +117,6 @@ def describe_condition(condition: Condition) -> dict[str, Any]:
         "env": condition.env,
         "env_kwargs": condition.env_kwargs or {},
         "env_study": condition.env_study or {},
-        "oracle": condition.oracle,
-        "oracle_actions": condition.oracle_actions,
         "algorithm": condition.algorithm,
         "hyperparameters": condition.hyperparameters,
         "interaction": condition.interaction,

@@ -17,6 +17,7 @@ from sqlalchemy import select
 
 from coachable.cli import main
 from envs.teachers.cartpole_policy import balance
+from server.admin.design import spec_of_study
 from server.db.engine import Database
 from server.db.models import Condition, Episode, Interaction, Participant, Step, TrainingRun
 from server.participants.service import create_participant, participant_pages
@@ -163,6 +164,9 @@ def test_the_pilot_makes_the_env_from_the_conditions_row(db):
     assert got.env == cartpole().env_spec  # env_kwargs and env_study as the file gave them
     assert got.env.kwargs == {"sutton_barto_reward": True}
     assert (got.oracle, got.oracle_actions) == ("envs.teachers.cartpole_policy:balance", None)
+    # The study read back from the database (to edit or copy it) keeps its oracles.
+    again = db.call(lambda s: spec_of_study(get_study(s, SLUG)))
+    assert again.conditions[0].oracle == "envs.teachers.cartpole_policy:balance"
 
 
 def test_a_pilot_of_an_env_without_an_oracle_says_what_to_add(db, capsys):
