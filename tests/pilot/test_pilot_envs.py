@@ -13,11 +13,14 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from fastapi.testclient import TestClient
 from sqlalchemy import select
 
 from coachable.cli import main
 from envs.teachers.cartpole_policy import balance
+from server.admin.accounts import create_admin
 from server.admin.design import spec_of_study
+from server.app import create_app
 from server.db.engine import Database
 from server.db.models import Condition, Episode, Interaction, Participant, Step, TrainingRun
 from server.participants.service import create_participant, participant_pages
@@ -25,6 +28,7 @@ from server.pilot.service import training_teaching
 from server.settings import Settings
 from server.studies.service import create_study, get_study
 from server.studies.spec import ConditionSpec, StudySpec
+from tests.admin.conftest import PASSWORD, USERNAME, form_csrf, log_in
 from tests.database import database_arg, database_settings
 
 SLUG = "pilot-envs"
@@ -184,6 +188,24 @@ def test_a_pilot_of_an_env_without_an_oracle_says_what_to_add(db, capsys):
     assert "conditions[1] (Bare): CartPole-v1 has no oracle of its own" in error
     assert 'add oracle = "module:callable"' in error
     assert db.call(lambda s: s.scalar(select(Participant))) is None  # nobody joined
+
+    # The dashboard's "pilot with simulated participants" says the same and starts nothing.
+    db.call(create_admin, USERNAME, PASSWORD)
+    app = create_app(Settings(**database_settings(db.path), seed_demo=False, workers=1))
+    try:
+        client = TestClient(app)
+        assert log_in(client).status_code == 303
+        csrf = form_csrf(client.get(f"/admin/studies/{SLUG}/pilots").text)
+        refused = client.post(
+            f"/admin/studies/{SLUG}/pilots",
+            data={"participants": "1", "csrf_token": csrf},
+            follow_redirects=False,
+        )
+        assert refused.status_code == 422
+        assert "conditions[1] (Bare): CartPole-v1 has no oracle" in refused.text
+        assert client.get(f"/api/admin/studies/{SLUG}/pilots").json()["progress"] is None
+    finally:
+        app.state.db.close()
 
 
 @pytest.mark.parametrize(
