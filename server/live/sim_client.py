@@ -5,7 +5,8 @@ frame on the next display refresh and reports the paint time, and sends feedback
 vetoes stamped with the time of the key press. A ``Network`` gives it a browser clock that is
 off by ``offset`` (and drifts), a one-way ``delay`` with ``jitter`` in both directions (in
 order, as TCP delivers), and the display's refresh. A ``Behaviour`` decides what to press on
-each painted frame; ``OracleBehaviour`` is the thesis's oracle at a reaction delay.
+each painted frame; ``OracleBehaviour`` (server/live/sim_behaviour.py) is the thesis's oracle
+at a reaction delay.
 
 The page keeps the ground truth the server cannot see: when each frame was painted and what
 was on screen at each key press, on the browser's clock. Tests and benchmarks compare the
@@ -23,12 +24,15 @@ import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 from websockets.asyncio.client import ClientConnection, connect
 from websockets.exceptions import ConnectionClosed
 
 from server.live.protocol import decode_frame
+from server.live.sim_behaviour import Behaviour, OracleBehaviour, Paint
+
+__all__ = ["Behaviour", "Network", "OracleBehaviour", "Paint", "Press", "SimulatedPage"]
 
 
 @dataclass(frozen=True)
@@ -48,21 +52,6 @@ class Network:
 
 
 @dataclass
-class Paint:
-    """A frame as the page painted it."""
-
-    seq: int
-    header: dict[str, Any]
-    t: float
-    """Browser seconds of the paint."""
-
-    @property
-    def step(self) -> int:
-        """The step the frame shows."""
-        return int(self.header["step"])
-
-
-@dataclass
 class Press:
     """A key press the page sent, with what was on screen."""
 
@@ -76,56 +65,6 @@ class Press:
     fields: dict[str, Any] = field(default_factory=dict)
     local: float = 0.0
     """True seconds of the press on this machine (the server's clock)."""
-
-
-class Behaviour(Protocol):
-    """What a participant presses on seeing a frame: (seconds after the paint, message fields)."""
-
-    def react(self, page: SimulatedPage, paint: Paint) -> list[tuple[float, dict[str, Any]]]:
-        """The presses this frame provokes."""
-        ...
-
-
-class OracleBehaviour:
-    """The thesis's oracle as a participant: on a painted frame, with probability p, press the
-    oracle's feedback on the planned action or its advice, ``reaction`` seconds later. ``env``
-    is the condition's env (a name or an ``EnvSpec``); ``oracle``, if given, teaches it
-    instead of the env's own."""
-
-    def __init__(
-        self,
-        env: Any,
-        kinds: tuple[str, ...],
-        probability: float,
-        reaction: tuple[float, float] = (0.0, 0.0),
-        seed: int = 0,
-        oracle: Any = None,
-    ) -> None:
-        from envs import make_env
-        from envs.teachers import make_oracle
-
-        self.env = make_env(env)  # a name, an id or an EnvSpec
-        self.oracle = make_oracle(env) if oracle is None else oracle
-        self.kinds = kinds
-        self.probability = probability
-        self.reaction = reaction
-        self.rng = random.Random(seed)
-
-    def react(self, page: SimulatedPage, paint: Paint) -> list[tuple[float, dict[str, Any]]]:
-        """At most one press per frame, of a kind drawn from ``kinds``."""
-        header = paint.header
-        if header.get("planned") is None or self.rng.random() >= self.probability:
-            return []
-        state = header["observation"]
-        kind = self.rng.choice(self.kinds)
-        if kind == "feedback":
-            fields = {
-                "type": "feedback",
-                "value": int(self.oracle.feedback(self.env, state, header["planned"])),
-            }
-        else:
-            fields = {"type": "advice", "action": int(self.oracle.advice(self.env, state))}
-        return [(self.rng.uniform(*self.reaction), fields)]
 
 
 class SimulatedPage:
