@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from simulation.claims import Comparison, Count, Estimate, count, over_seeds, paired
+from simulation.preference_queries import EFFORT_COLUMNS
 from simulation.runner import RunResult
 
 Window = tuple[int, int | None]
@@ -25,7 +26,17 @@ Window = tuple[int, int | None]
 Outcome = Callable[[Mapping[str, Any]], bool]
 """Whether an evaluation episode (its row) has some outcome (reached the chest, a fire)."""
 
-NOT_INTERACTIONS = {"algorithm", "run", "episode", "return", "steps", "action_changes", "success"}
+NOT_INTERACTIONS = {
+    "algorithm",
+    "run",
+    "episode",
+    "return",
+    "steps",
+    "action_changes",
+    "success",
+    *EFFORT_COLUMNS,
+}
+"""Columns of an episode row that count no interaction (the effort columns sum them up)."""
 
 
 def interactions(row: Mapping[str, Any]) -> int:
