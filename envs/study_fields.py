@@ -10,7 +10,6 @@ the field.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from typing import TYPE_CHECKING, Any
 
 from gymnasium import spaces
@@ -20,6 +19,7 @@ from envs.known import known_actions, known_defaults
 from envs.observation import observation_adapter
 from envs.study import ActionInfo, StudyInfo
 from envs.success import success_rule
+from envs.typos import did_you_mean
 
 if TYPE_CHECKING:
     from envs.spec import EnvSpec
@@ -63,8 +63,7 @@ def _fail(key: str, message: str) -> ValueError:
 def _check_keys(table: dict[str, Any]) -> None:
     for key in table:
         if key not in FIELDS:
-            close = difflib.get_close_matches(key, list(FIELDS), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, FIELDS)
             raise _fail(key, f"unknown field{hint}; expected one of {', '.join(FIELDS)}")
 
 

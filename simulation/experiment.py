@@ -24,11 +24,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from envs.typos import did_you_mean
 
 EVALUATION_PLOTS = ("boxplot", "histogram")
 EVAL_MODELS = ("fused", "q")
@@ -224,8 +225,7 @@ def _fail(source: str, key: str, message: str) -> ExperimentError:
 def _check_keys(source: str, where: str, table: dict[str, Any], allowed: set[str]) -> None:
     for key in table:
         if key not in allowed:
-            close = difflib.get_close_matches(key, sorted(allowed), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, sorted(allowed))
             raise _fail(
                 source,
                 f"{where}{key}",

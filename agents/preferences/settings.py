@@ -6,9 +6,10 @@ in an experiment file ``preferences = { every = 2, budget = 40, selection = "ran
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Literal
+
+from envs.typos import did_you_mean
 
 MODEL_KINDS = ("linear", "deep")
 """The kinds of reward model: weights and a bias per action, or a small network."""
@@ -98,8 +99,7 @@ class PreferenceSettings:
         valid = [f.name for f in fields(cls)]
         for key in cfg:
             if key not in valid:
-                close = difflib.get_close_matches(str(key), valid, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                hint = did_you_mean(key, valid)
                 raise ValueError(f"preferences: unknown setting {key!r}{hint}; valid: {valid}")
         cfg = dict(cfg)
         if "hidden" in cfg:

@@ -15,7 +15,6 @@ effect the model exists to reproduce.
 from __future__ import annotations
 
 import ast
-import difflib
 import inspect
 import textwrap
 from collections.abc import Iterable, Mapping
@@ -26,6 +25,7 @@ import numpy as np
 
 from envs.teachers.base import Interaction, InteractionKind, Oracle, StepView
 from envs.teachers.oracle_teacher import base_probability, teacher_generators, teacher_kinds
+from envs.typos import did_you_mean
 
 DelayLaw = Literal["uniform", "lognormal", "gamma"]
 DELAY_LAWS: tuple[DelayLaw, ...] = ("uniform", "lognormal", "gamma")
@@ -132,8 +132,7 @@ class HumanModel:
         valid = [f.name for f in fields(cls)]
         for key in settings:
             if key not in valid:
-                close = difflib.get_close_matches(str(key), valid, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                hint = did_you_mean(key, valid)
                 raise ValueError(
                     f"unknown human teacher setting {key!r}{hint}; valid settings: "
                     + ", ".join(valid)

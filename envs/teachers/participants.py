@@ -16,7 +16,6 @@ about as often on the Mountain Car's 0.068 s steps as on the taxi's 1.2 s ones, 
 
 from __future__ import annotations
 
-import difflib
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
@@ -24,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from envs.teachers.human_like import DRIFT_STRATEGIES, Strategy
+from envs.typos import did_you_mean
 
 _PARTICIPANT_STREAM = 0x9A47
 """Salts a study's seed, so participants' draws share nothing with the runs' seeds."""
@@ -99,8 +99,7 @@ class Population:
         valid = [f.name for f in fields(cls)]
         for key in settings:
             if key not in valid:
-                close = difflib.get_close_matches(str(key), valid, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                hint = did_you_mean(key, valid)
                 raise ValueError(
                     f"unknown participants setting {key!r}{hint}; valid settings: "
                     + ", ".join(valid)

@@ -24,7 +24,6 @@ delays, slips and per-episode budget (``envs.teachers.human_like.HumanModel``).
 
 from __future__ import annotations
 
-import difflib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -35,6 +34,7 @@ import numpy as np
 from agents.preferences.clips import Answer, Clip, Query
 from envs.teachers.human_like import HumanModel, reaction_delays
 from envs.teachers.oracle_teacher import teacher_generators
+from envs.typos import did_you_mean
 
 RULES = ("oracle", "stoch", "mistake", "skip", "equal", "myopic")
 
@@ -237,8 +237,7 @@ def make_preference_teacher(
     settings = dict(settings or {})
     for key in settings:
         if key not in SETTINGS:
-            close = difflib.get_close_matches(str(key), SETTINGS, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            hint = did_you_mean(key, SETTINGS)
             raise ValueError(
                 f"unknown preference teacher setting {key!r}{hint}; valid: {', '.join(SETTINGS)}"
             )
