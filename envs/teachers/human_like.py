@@ -23,8 +23,14 @@ from typing import Any, Literal
 
 import numpy as np
 
-from envs.teachers.base import Interaction, InteractionKind, Oracle, StepView
-from envs.teachers.oracle_teacher import base_probability, teacher_generators, teacher_kinds
+from envs.teachers.base import Draw, Interaction, InteractionKind, Oracle, StepView
+from envs.teachers.oracle_teacher import (
+    base_probability,
+    check_draw,
+    drawn_kinds,
+    teacher_generators,
+    teacher_kinds,
+)
 from envs.typos import did_you_mean
 
 DelayLaw = Literal["uniform", "lognormal", "gamma"]
@@ -200,18 +206,21 @@ def other_action(action: int, u: float, n_actions: int) -> int:
 class HumanLikeTeacher:
     """Any oracle made to behave like a study participant, as ``HumanModel``'s settings say.
 
-    At each step and for each requested kind independently, the teacher interacts with the
-    episode's rate (``sparsity``, else ``probability``, else the oracle's default, lowered by
-    ``fatigue``) while the episode's ``budget`` lasts. It answers by its current strategy (the
-    oracle's rule until a drift), slips with probability ``error``, and presses after a reaction
-    delay: ``step`` is ``view.step``, ``time`` is ``view.time`` plus the delay.
+    At each step the teacher interacts with the episode's rate (``sparsity``, else
+    ``probability``, else the oracle's default, lowered by ``fatigue``) while the episode's
+    ``budget`` lasts; a teacher of feedback and advice decides by ``draw`` as the oracle teacher
+    does: ``"step"``, one draw and then one kind at random, or ``"kind"``, each kind on its own.
+    It answers by its current strategy (the oracle's rule until a drift), slips with probability
+    ``error``, and presses after a reaction delay: ``step`` is ``view.step``, ``time`` is
+    ``view.time`` plus the delay.
 
     Randomness comes from four streams (whether to interact, delays, slips, drift), each drawing
-    the same amount at every step whatever happens, so two teachers with the same seed that differ
-    in one setting make the same draws at the same steps: with and without ``error``, say, they
-    interact at the same steps at the same times. With the default settings it interacts at the
-    same steps as an ``OracleTeacher`` of the same seed, only later. The same seed gives the same
-    events; ``begin_run(None)`` falls back to the constructor's seed.
+    the same amount at every step whatever the other settings (the draw rule aside), so two
+    teachers with the same seed that differ in one setting make the same draws at the same steps:
+    with and without ``error``, say, they interact at the same steps at the same times. With the
+    default settings it interacts at the same steps as an ``OracleTeacher`` of the same seed and
+    draw rule, only later. The same seed gives the same events; ``begin_run(None)`` falls back
+    to the constructor's seed.
     """
 
     def __init__(
@@ -220,9 +229,11 @@ class HumanLikeTeacher:
         kinds: str | Iterable[str] = ("feedback",),
         probability: float | None = None,
         seed: int | None = None,
+        draw: Draw = "step",
         **settings: Any,
     ) -> None:
         self.model = HumanModel.from_settings(settings)
+        self.draw = check_draw(draw)
         self.oracle = oracle
         self.kinds = teacher_kinds(kinds)
         sparsity = self.model.sparsity
@@ -276,7 +287,7 @@ class HumanLikeTeacher:
     def react(self, env: Any, view: StepView) -> list[Interaction]:
         """This step's interactions, in order of time; their times lie after ``view.time``."""
         k = len(self.kinds)
-        asked = self._interact_rng.random(k) < self.rate
+        asked = drawn_kinds(self._interact_rng, self.kinds, self.rate, self.draw)
         delays = reaction_delays(self.model, self._delay_rng, k)
         slips = self._slip_rng.random((k, 2))
         events = []

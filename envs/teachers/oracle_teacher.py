@@ -159,18 +159,12 @@ def make_teacher(
 
     ``human`` is a settings table (an experiment file's ``[teacher.human]``, say) or a
     ``HumanModel``; ``{}`` gives the model's defaults. An unknown key raises ValueError naming it
-    and the valid ones. ``draw`` is the rule of :class:`OracleTeacher` (None: its default,
-    "step"); the human-like teacher draws each kind on its own and takes no other rule.
+    and the valid ones. ``draw`` is how a teacher of both kinds decides at a step, for either
+    teacher (None: "step", :data:`envs.teachers.base.Draw`).
     """
-    if draw is not None:
-        check_draw(draw)
+    draw = check_draw(draw or "step")
     if human is None:
-        return OracleTeacher(oracle, kinds, probability, seed=seed, draw=draw or "step")
-    if draw not in (None, "kind"):
-        raise ValueError(
-            f"draw {draw!r}: the human-like teacher draws each kind on its own; "
-            "leave draw out or set 'kind'"
-        )
+        return OracleTeacher(oracle, kinds, probability, seed=seed, draw=draw)
     # Imported here: the human-like teacher builds on this module.
     from dataclasses import asdict
 
@@ -178,4 +172,4 @@ def make_teacher(
 
     settings = asdict(human) if isinstance(human, HumanModel) else dict(human)
     model = HumanModel.from_settings(settings)  # checks keys before they meet the signature
-    return HumanLikeTeacher(oracle, kinds, probability, seed, **asdict(model))
+    return HumanLikeTeacher(oracle, kinds, probability, seed, draw, **asdict(model))

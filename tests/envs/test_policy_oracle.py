@@ -87,7 +87,7 @@ def test_a_stable_baselines3_model_file_advises_its_prediction(tmp_path):
 
 def test_the_human_like_teacher_wraps_a_policy_oracle():
     oracle = make_oracle("envs.teachers.cartpole_policy:balance")
-    teacher = make_teacher(oracle, ["feedback", "advice"], 1.0, human={"error": 0.0})
+    teacher = make_teacher(oracle, ["feedback", "advice"], 1.0, human={"error": 0.0}, draw="kind")
     assert isinstance(teacher, HumanLikeTeacher)
     teacher.begin_run(1)
     teacher.begin_episode(0)

@@ -142,8 +142,8 @@ def test_a_single_kind_teacher_gives_the_same_events_under_either_draw() -> None
 def test_an_unknown_draw_is_refused_naming_the_rules() -> None:
     with pytest.raises(ValueError, match="step, kind"):
         OracleTeacher(FakeOracle(), draw="each")
-    with pytest.raises(ValueError, match="human-like teacher draws each kind"):
-        make_teacher(FakeOracle(), ("feedback", "advice"), 0.5, human={}, draw="step")
+    with pytest.raises(ValueError, match="step, kind"):
+        make_teacher(FakeOracle(), ("feedback", "advice"), 0.5, human={}, draw="each")
 
 
 def test_oracle_kinds_are_independent_channels_when_drawn_per_kind() -> None:
@@ -307,6 +307,7 @@ def test_budget_caps_events_per_episode_exactly() -> None:
 
 def test_budget_keeps_the_first_interactions_of_each_episode() -> None:
     settings = {"kinds": ("feedback", "advice"), "sparsity": 0.1, "error": 0.2, "fatigue": 0.1}
+    settings["draw"] = "kind"  # both kinds at a step, so every episode passes the budget
     free = run(HumanLikeTeacher(FakeOracle(), **settings), 5, 400, seed=12)
     capped = run(HumanLikeTeacher(FakeOracle(), budget=20, **settings), 5, 400, seed=12)
     assert all(len(events) > 20 for events in free)
@@ -324,11 +325,13 @@ def test_same_draws_whatever_the_error_setting() -> None:
     assert exact != sloppy
 
 
-def test_default_human_interacts_where_the_oracle_does_only_later() -> None:
+@pytest.mark.parametrize("draw", ["step", "kind"])
+def test_default_human_interacts_where_the_oracle_does_only_later(draw) -> None:
     kinds = ("feedback", "advice")
-    # The human-like teacher draws each kind on its own.
-    oracle = run(OracleTeacher(FakeOracle(), kinds, 0.3, draw="kind"), 2, 500, seed=19)
-    human = run(HumanLikeTeacher(FakeOracle(), kinds, 0.3), 2, 500, seed=19)
+    oracle = run(OracleTeacher(FakeOracle(), kinds, 0.3, draw=draw), 2, 500, seed=19)
+    human = run(HumanLikeTeacher(FakeOracle(), kinds, 0.3, draw=draw), 2, 500, seed=19)
+    if draw == "step":  # one kind at most per step
+        assert all(len({e.step for e in ep}) == len(ep) for ep in human)
     for plain, late in zip(oracle, human, strict=True):
         at_once = {(e.step, e.kind): e for e in plain}
         assert len(at_once) == len(late) > 0
@@ -361,7 +364,12 @@ def test_favourite_drift_rewards_and_advises_one_action_from_the_next_episode() 
 
 def test_lazy_drift_only_speaks_against_mistakes() -> None:
     teacher = HumanLikeTeacher(
-        FakeOracle(), kinds=("feedback", "advice"), sparsity=1.0, drift=1.0, drift_strategy="lazy"
+        FakeOracle(),
+        kinds=("feedback", "advice"),
+        sparsity=1.0,
+        drift=1.0,
+        drift_strategy="lazy",
+        draw="kind",
     )
     teacher.begin_run(15)
     assert {e.value for v, e in run_episode(teacher, 100) if e.kind == "feedback"} == {1, -1}
@@ -434,7 +442,7 @@ def test_human_teacher_is_deterministic_under_the_seed() -> None:
 
 
 def test_events_of_a_step_come_in_order_of_time() -> None:
-    teacher = HumanLikeTeacher(FakeOracle(), kinds=("feedback", "advice"), sparsity=1.0)
+    teacher = HumanLikeTeacher(FakeOracle(), ("feedback", "advice"), sparsity=1.0, draw="kind")
     teacher.begin_run(18)
     env = FakeEnv()
     orders = set()
