@@ -163,11 +163,11 @@ def final_form(conditions: list[Condition], template: str | None = None) -> Form
         name = f"final_{next(iter(envs))}" if len(envs) == 1 else "final_mountain_car"
         template = name if name in templates() else "final_mountain_car"
     form = load_template(template)
-    kinds = {c.interaction for c in conditions}
-    both = "both" in kinds or {"feedback", "advice"} <= kinds
+    given = [set(interaction_kinds(c.interaction)) for c in conditions]
+    both = {"feedback", "advice"} <= set().union(*given)
 
     def paces(kind: str) -> int:
-        return len({c.step_wait_ms for c in conditions if c.interaction in (kind, "both")})
+        return len({c.step_wait_ms for c, ks in zip(conditions, given, strict=True) if kind in ks})
 
     keep = []
     for question in form.questions:

@@ -92,6 +92,12 @@ def test_the_taxi_at_two_speeds_asks_about_the_speed_of_each_kind_given_at_both(
     # Feedback at two paces, advice at one: only the feedback's speed is asked.
     mixed = taxi[:3]
     assert question_ids(mixed) == ["easier", "better_results", "speed_feedback", "remarks"]
+    # Feedback given beside preference queries is feedback: its pace counts, and with advice
+    # elsewhere the kinds are compared.
+    queried = [condition("taxi", "feedback+preference", 1200), condition("taxi", "feedback", 600)]
+    assert question_ids(queried) == ["speed_feedback", "remarks"]
+    compared = [condition("taxi", "feedback+preference", 1200), condition("taxi", "advice", 1200)]
+    assert question_ids(compared) == ["easier", "better_results", "remarks"]
 
 
 def test_a_template_a_study_names_is_pruned_a_whole_form_is_not() -> None:
