@@ -16,6 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.minigrid_frames import minigrid_frames
 from envs.observation import observation_adapter
 from envs.success import success_rule
 
@@ -62,6 +63,8 @@ class StudyEnv(gym.Env):
         self._success = success_rule(self.study.success) if self.study.success else None
         self.elapsed_steps = 0
         self.ret = 0.0
+        self._frames = minigrid_frames(inner)
+        """MiniGrid's frames drawn again only where a tile changed (None: any other env)."""
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -100,6 +103,8 @@ class StudyEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         """The inner env's frame (an RGB array in ``rgb_array`` mode)."""
+        if self._frames is not None:
+            return self._frames.render()
         return self.inner.render()
 
     def planned_overlay(self, action: int | None) -> None:
