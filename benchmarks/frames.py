@@ -5,12 +5,17 @@ Car, gymnasium's heuristic on Lunar Lander, random actions elsewhere). On the th
 ours is ``render_indexed`` followed by ``encode_indexed_png``; the baseline is gymnasium's own
 ``render()`` (for the grids, which gymnasium does not have, our RGB ``render()``) followed by
 Pillow's PNG encoder at its default settings. On any other gymnasium env (MiniGrid, ALE Pong,
-CartPole, Mountain Car Continuous) both start from the env's one ``render()``: ours encodes it
-with ``FrameEncoder.encode_rgb`` (palette or RGB PNG, the generic path), the baseline with
-Pillow. *whole* compresses every frame's rows anew; *banded* is the live runs' encoder, which
-compresses again only the bands of rows that changed. *limit* is the speed-up an encoder that
-took no time at all would reach (the baseline's total over the render alone): where the render
-is most of the cost, no encoder reaches 3×. Times are the CPU time of the measuring thread
+CartPole, Mountain Car Continuous) the env is made as a live run makes it (``envs.make_env``:
+the ``StudyEnv`` adapter); ours is the adapter's ``render()`` (for MiniGrid the incremental
+``envs.minigrid_frames``, elsewhere the env's own) encoded by ``FrameEncoder.encode_rgb``
+(palette or RGB PNG, the generic path), the baseline gymnasium's ``render()`` of the same
+state encoded by Pillow. Before the measured frames the same episodes are played once
+unmeasured, so that MiniGrid's tile cache holds their tiles, as in a server that has shown a
+few episodes (a first-time tile costs milliseconds, once per process). *whole* compresses
+every frame's rows anew; *banded* is the live runs' encoder, which compresses again only the
+bands of rows that changed. *limit* is the speed-up an encoder that took no time at all would
+reach (the baseline's total over our render alone): where the render is most of the cost, no
+encoder reaches 3×. Times are the CPU time of the measuring thread
 (``time.thread_time``), so that a machine shared with other work measures what each frame costs,
 not how long the process waited for a core. Run: ``python benchmarks/frames.py --frames 500``.
 """
@@ -81,24 +86,16 @@ class Timings:
     """What the generic path sent last: ``palette`` or ``RGB``."""
 
 
-def load_gymnasium(env_id: str) -> Any:
-    """``gymnasium.make(env_id)`` rendering RGB arrays (``"module:EnvId"`` imports the module
-    first), or None if its package is not installed."""
-    import gymnasium as gym
-
-    module_name, _, name = env_id.rpartition(":")
-    if module_name:
-        try:
-            gym.register_envs(importlib.import_module(module_name))
-        except ImportError:
-            return None
-    return gym.make(name, render_mode="rgb_array")
-
-
 def load_env(case: Case) -> Any:
     """The case's env with rgb_array rendering, or None if it does not exist."""
     if case.generic:
-        return load_gymnasium(case.entry)
+        from envs import make_env
+        from envs.spec import EnvError
+
+        try:
+            return make_env(case.entry)  # the StudyEnv adapter, as a live run makes it
+        except EnvError:
+            return None
     module_name, cls_name = case.entry.split(":")
     try:
         cls = getattr(importlib.import_module(module_name), cls_name)
@@ -134,24 +131,40 @@ def pillow_png(rgb: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
-def measure_generic(case: Case, env: Any, frames: int, seed: int) -> Timings:
-    """Time the generic path and the baseline on the same ``frames`` renders of ``env``."""
-    policy = make_policy(case, env, seed)
+def play(env: Any, policy: Callable[[Any], Any], seed: int, frames: int) -> Any:
+    """Yield ``frames`` times along episodes from ``seed`` on (the next seed after each end),
+    stepping ``env`` by ``policy`` after each."""
     episode_seed = seed
     obs, _ = env.reset(seed=episode_seed)
+    for _ in range(frames):
+        yield
+        obs, _, terminated, truncated, _ = env.step(policy(obs))
+        if terminated or truncated:
+            episode_seed += 1
+            obs, _ = env.reset(seed=episode_seed)
+
+
+def measure_generic(case: Case, env: Any, frames: int, seed: int) -> Timings:
+    """Time the generic path (the adapter's ``render()``, our encoder) and the baseline
+    (gymnasium's ``render()``, Pillow) on the same ``frames`` states of ``env``."""
+    gymnasium_render = env.inner.render
+    # Warm-up: the same episodes once, unmeasured (MiniGrid's tile cache, pygame's surface).
+    for _ in play(env, make_policy(case, env, seed), seed, frames):
+        env.render()
+        gymnasium_render()
     whole, banded = FrameEncoder(reuse=False), FrameEncoder()
-    # Warm-up: the palette is learned from the first frame, pygame's surface made once.
-    whole.encode_rgb(env.render())
     t = Timings()
     clock = time.thread_time  # CPU time: what other processes on the machine take is not ours
-    for k in range(frames):
-        # Both sides call render(); which goes first alternates, so that neither always meets
-        # the caches (MiniGrid's tiles) the other filled.
+    for k, _ in enumerate(play(env, make_policy(case, env, seed), seed, frames)):
+        if k == 0:  # the palette is learned from the first frame
+            whole.encode_rgb(env.render())
+        # Which side goes first alternates, so that neither always meets the caches the other
+        # filled.
         for side in (0, 1) if k % 2 else (1, 0):
             start = clock()
-            rgb = env.render()
-            rendered = clock()
             if side == 0:
+                rgb = env.render()
+                rendered = clock()
                 png = whole.encode_rgb(rgb)
                 encoded = clock()
                 t.render += rendered - start
@@ -161,15 +174,13 @@ def measure_generic(case: Case, env: Any, frames: int, seed: int) -> Timings:
                 t.banded_size += len(banded.encode_rgb(rgb))
                 t.banded += clock() - start
             else:
+                rgb = gymnasium_render()
+                rendered = clock()
                 base_png = pillow_png(rgb)
                 t.base_render += rendered - start
                 t.base_encode += clock() - rendered
                 t.base_size += len(base_png)
         t.frames += 1
-        obs, _, terminated, truncated, _ = env.step(policy(obs))
-        if terminated or truncated:
-            episode_seed += 1
-            obs, _ = env.reset(seed=episode_seed)
     t.kind = "palette" if banded.palette is not None else "RGB"
     return t
 

@@ -4,8 +4,10 @@
 episode loop, the teachers and the server look at: ``study`` is the reference's metadata,
 ``info["success"]`` follows its success rule, discrete actions of a discretised ``Box`` are
 executed as their continuous values, observations are flattened as ``envs.observation`` says,
-and episodes end after ``study.max_steps`` steps. ``planned_overlay`` is None: the page shows the
-planned action beside the frame instead of drawing on it.
+and episodes end after ``study.max_steps`` steps. A MiniGrid env's frames are drawn again only
+where a tile changed (``envs.minigrid_frames``), the same pixels as its ``render()``.
+``planned_overlay`` is None: the page shows the planned action beside the frame instead of
+drawing on it.
 """
 
 from __future__ import annotations
