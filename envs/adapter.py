@@ -4,8 +4,10 @@
 episode loop, the teachers and the server look at: ``study`` is the reference's metadata,
 ``info["success"]`` follows its success rule, discrete actions of a discretised ``Box`` are
 executed as their continuous values, observations are flattened as ``envs.observation`` says,
-and episodes end after ``study.max_steps`` steps. ``planned_overlay`` is None: the page shows the
-planned action beside the frame instead of drawing on it.
+and episodes end after ``study.max_steps`` steps. A MiniGrid env's frames are drawn again only
+where a tile changed (``envs.minigrid_frames``), the same pixels as its ``render()``.
+``planned_overlay`` is None: the page shows the planned action beside the frame instead of
+drawing on it.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from envs.minigrid_frames import minigrid_frames
 from envs.observation import observation_adapter
 from envs.success import success_rule
 
@@ -62,6 +65,8 @@ class StudyEnv(gym.Env):
         self._success = success_rule(self.study.success) if self.study.success else None
         self.elapsed_steps = 0
         self.ret = 0.0
+        self._frames = minigrid_frames(inner)
+        """MiniGrid's frames drawn again only where a tile changed (None: any other env)."""
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -100,6 +105,8 @@ class StudyEnv(gym.Env):
 
     def render(self) -> np.ndarray | None:
         """The inner env's frame (an RGB array in ``rgb_array`` mode)."""
+        if self._frames is not None:
+            return self._frames.render()
         return self.inner.render()
 
     def planned_overlay(self, action: int | None) -> None:
