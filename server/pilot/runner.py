@@ -143,7 +143,11 @@ async def pilot_participant(
 ) -> str:
     """One simulated participant through every page of the study; their anonymous code."""
     rng = random.Random(seed)
-    async with httpx.AsyncClient(base_url=target.base_url, timeout=60) as http:
+    # A connection idle for a second is not reused: the server closes idle keep-alive
+    # connections after a few seconds (keep_alive_s), and a request sent on one as it closes
+    # fails (httpx.ReadError) after a long training on the WebSocket.
+    limits = httpx.Limits(keepalive_expiry=1.0)
+    async with httpx.AsyncClient(base_url=target.base_url, timeout=60, limits=limits) as http:
         described = (await http.get(f"/api/studies/{slug}")).raise_for_status().json()
         state = await _join(http, slug, described["languages"][0])
         token = state["token"]
