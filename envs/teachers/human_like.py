@@ -31,7 +31,7 @@ from envs.teachers.oracle_teacher import (
     teacher_generators,
     teacher_kinds,
 )
-from envs.typos import did_you_mean
+from envs.typos import check_settings
 
 DelayLaw = Literal["uniform", "lognormal", "gamma"]
 DELAY_LAWS: tuple[DelayLaw, ...] = ("uniform", "lognormal", "gamma")
@@ -135,14 +135,7 @@ class HumanModel:
     @classmethod
     def from_settings(cls, settings: Mapping[str, Any]) -> HumanModel:
         """A model from a settings table; an unknown key raises ValueError naming the valid ones."""
-        valid = [f.name for f in fields(cls)]
-        for key in settings:
-            if key not in valid:
-                hint = did_you_mean(key, valid)
-                raise ValueError(
-                    f"unknown human teacher setting {key!r}{hint}; valid settings: "
-                    + ", ".join(valid)
-                )
+        check_settings(settings, [f.name for f in fields(cls)], "human teacher")
         return cls(**settings)
 
     @classmethod

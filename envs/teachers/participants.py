@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from envs.teachers.human_like import DRIFT_STRATEGIES, Strategy
-from envs.typos import did_you_mean
+from envs.typos import check_settings
 
 _PARTICIPANT_STREAM = 0x9A47
 """Salts a study's seed, so participants' draws share nothing with the runs' seeds."""
@@ -96,14 +96,7 @@ class Population:
     @classmethod
     def from_settings(cls, settings: Mapping[str, Any]) -> Population:
         """A population from a ``[participants]`` table; an unknown key names the valid ones."""
-        valid = [f.name for f in fields(cls)]
-        for key in settings:
-            if key not in valid:
-                hint = did_you_mean(key, valid)
-                raise ValueError(
-                    f"unknown participants setting {key!r}{hint}; valid settings: "
-                    + ", ".join(valid)
-                )
+        check_settings(settings, [f.name for f in fields(cls)], "participants")
         return cls(**settings)
 
     def draw(self, index: int, seed: int) -> Participant:
