@@ -47,6 +47,18 @@ def study(web_server: Any) -> str:
     return SLUG
 
 
+def to_the_check(page: Any, flow: Flow, link: str, lang: str) -> None:
+    """From the study link through the language, the consent and the code to the check page."""
+    page.goto(link)
+    page.get_by_test_id(f"language-{lang}").click()
+    flow.heading(t(lang, "consent.title"))
+    page.locator("input[name=consent]").check()
+    flow.submit()
+    flow.heading(t(lang, "code.title"))
+    flow.submit()
+    flow.heading(t(lang, "check.title"))
+
+
 @pytest.mark.parametrize("lang", ["en", "de"])
 def test_the_check_page_leads_to_the_training_with_the_figures_stored(
     web_server: Any, browser: Any, study: str, lang: str
@@ -56,15 +68,7 @@ def test_the_check_page_leads_to_the_training_with_the_figures_stored(
     console: list[str] = []
     page.on("console", lambda message: console.append(message.text))
     page.on("pageerror", lambda error: console.append(str(error)))
-    page.goto(f"{web_server.url}/s/{SLUG}?pid=CHECK-{lang}")
-    page.get_by_test_id(f"language-{lang}").click()
-    flow.heading(t(lang, "consent.title"))
-    page.locator("input[name=consent]").check()
-    flow.submit()
-    flow.heading(t(lang, "code.title"))
-    flow.submit()
-
-    flow.heading(t(lang, "check.title"))
+    to_the_check(page, flow, f"{web_server.url}/s/{SLUG}?pid=CHECK-{lang}", lang)
     assert t(lang, "check.intro") in page.inner_text("main")
     status = page.get_by_test_id("check-status")
     try:
@@ -139,14 +143,7 @@ def test_a_check_that_fails_screens_the_participant_out_with_the_figures_in_germ
     lang = "de"
     page = new_tab(browser, lang)
     flow = Flow(page, lang, prefix="check-failed")
-    page.goto(f"{web_server.url}/s/{STRICT}?pid=STRICT-{lang}")
-    page.get_by_test_id(f"language-{lang}").click()
-    flow.heading(t(lang, "consent.title"))
-    page.locator("input[name=consent]").check()
-    flow.submit()
-    flow.heading(t(lang, "code.title"))
-    flow.submit()
-    flow.heading(t(lang, "check.title"))
+    to_the_check(page, flow, f"{web_server.url}/s/{STRICT}?pid=STRICT-{lang}", lang)
     # The check measures, then the page becomes the screen-out, which says why.
     page.get_by_test_id("check-failed").wait_for(timeout=TIMEOUT)
     flow.shot("screened-out")
